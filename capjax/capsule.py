@@ -1,0 +1,142 @@
+r"""The capsule model: membrane mechanics + Stokes flow as a pure vector field.
+
+The state is a pytree of node positions (material points); electric scenes add
+membrane charge to it. `CapsuleModel.vector_field` is what diffrax integrates:
+
+$$\frac{d\mathbf x_j}{dt}=k_f\,\mathbf u(\mathbf x_j),\qquad
+\Delta\mathbf f=\Delta\mathbf f^{el}+\Delta\mathbf f^{b}.$$
+
+For a drop (constant tension, no reference shape) the nodes move with the
+normal velocity only, $(\mathbf u\cdot\mathbf n)\mathbf n$, since the tangential surface
+flow of a drop never stops and would sweep the nodes to the stagnation points.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ._checks import check_range
+from .flow.boundary_integral import interface_velocity
+from .flow.farfield import AbstractFarField, Quiescent
+from .geometry import spectral
+from .geometry.meridian import Geometry, geometry, volume
+from .geometry.spectral import EVEN, ODD
+from .kernels.quadrature import QuadraturePlan, QuadratureRule, build_plan
+from .membrane import traction
+from .membrane.laws import AbstractMembraneLaw
+from .membrane.traction import RestShape
+
+
+class State(eqx.Module):
+    """Node positions of the meridian (radial `r`, axial `y`)."""
+
+    r: Float[Array, " n1"]
+    y: Float[Array, " n1"]
+
+
+class Bending(eqx.Module):
+    r"""Helfrich bending: rigidity $\hat\kappa_b=\kappa_b/(a^2E_s)$ and spontaneous curvature $c_0$."""
+
+    rigidity: Float[Array, ""] | float
+    spontaneous_curvature: Float[Array, ""] | float = 0.0
+
+    def __check_init__(self):
+        check_range("kappa_b", self.rigidity, 0.0, None, lo_open=True)
+        check_range("c0", self.spontaneous_curvature, -100.0, 100.0)
+
+
+class Tractions(eqx.Module):
+    geo: Geometry
+    tension_s: Float[Array, " n1"]
+    tension_phi: Float[Array, " n1"]
+    jump: Float[Array, "n1 2"]
+
+
+class CapsuleModel(eqx.Module):
+    """Everything the vector field needs; build it with `CapsuleModel.create`."""
+
+    plan: QuadraturePlan
+    rest: RestShape
+    law: AbstractMembraneLaw
+    farfield: AbstractFarField
+    bending: Bending | None
+    viscosity_ratio: float | Float[Array, ""]
+    kinematic_factor: float | Float[Array, ""]
+    filter_velocity: bool = eqx.field(static=True)
+
+    @classmethod
+    def create(
+        cls,
+        rest_r,
+        rest_y,
+        law: AbstractMembraneLaw,
+        farfield: AbstractFarField | None = None,
+        bending: Bending | None = None,
+        viscosity_ratio=1.0,
+        kinematic_factor=1.0,
+        filter_velocity: bool = True,
+        quadrature: QuadratureRule | None = None,
+    ) -> "CapsuleModel":
+        check_range("viscosity_ratio lambda", viscosity_ratio, 1e-3, 1e3)
+        check_range("kinematic_factor k_f", kinematic_factor, 0.0, None, lo_open=True)
+        rest_r = jnp.asarray(rest_r, dtype=jnp.float64)
+        rest_y = jnp.asarray(rest_y, dtype=jnp.float64)
+        n = rest_r.shape[0] - 1
+        return cls(
+            plan=build_plan(n, quadrature),
+            rest=RestShape.from_geometry(geometry(rest_r, rest_y)),
+            law=law,
+            farfield=Quiescent() if farfield is None else farfield,
+            bending=bending,
+            viscosity_ratio=viscosity_ratio,
+            kinematic_factor=kinematic_factor,
+            filter_velocity=filter_velocity,
+        )
+
+    @property
+    def n(self) -> int:
+        return self.plan.n
+
+    def initial_state(self) -> State:
+        return State(r=self.rest.r, y=self.rest.y)
+
+    def tractions(self, state: State) -> Tractions:
+        geo = geometry(state.r, state.y)
+        ls, lp = traction.stretches(geo, self.rest)
+        t_s, t_p = self.law.tensions(ls, lp)
+        f_n, f_t = traction.elastic_traction(geo, t_s, t_p)
+        if self.bending is not None:
+            f_n = f_n + traction.bending_traction(geo, self.bending.rigidity, self.bending.spontaneous_curvature)
+        return Tractions(geo=geo, tension_s=t_s, tension_phi=t_p, jump=traction.to_components(geo, f_n, f_t))
+
+    def velocity(self, state: State, tr: Tractions | None = None) -> Float[Array, "n1 2"]:
+        tr = self.tractions(state) if tr is None else tr
+        u_inf = self.farfield.velocity(state.r, state.y)
+        u = interface_velocity(self.plan, tr.geo, tr.jump, u_inf, self.viscosity_ratio)
+        if self.filter_velocity:
+            u = jnp.stack([spectral.lowpass(u[:, 0], ODD), spectral.lowpass(u[:, 1], EVEN)], -1)
+        if not self.law.is_elastic:
+            un = u[:, 0] * tr.geo.n_r + u[:, 1] * tr.geo.n_y
+            u = jnp.stack([un * tr.geo.n_r, un * tr.geo.n_y], -1)
+        return u
+
+    def vector_field(self, t, state: State, args=None) -> State:
+        u = self.kinematic_factor * self.velocity(state)
+        u_y = u[:, 1] - centroid_velocity(state, u)
+        return State(r=u[:, 0].at[0].set(0.0).at[-1].set(0.0), y=u_y)
+
+
+def centroid_velocity(state: State, u: Float[Array, "n1 2"]) -> Float[Array, ""]:
+    r"""Axial centroid velocity $\dot y_c=\frac1V\oint y\,(\mathbf u\cdot\mathbf n)\,dS$.
+
+    Subtracting it removes the rigid axial translation, which the stagnation point
+    of an extensional flow amplifies as $e^{2Ca_f t}$ from round-off: the gauge of
+    the axial position is fixed at the origin (the paper's set-up). For a
+    symmetric scene it is zero up to round-off."""
+    geo = geometry(state.r, state.y)
+    w = jnp.asarray(spectral.odd_integral_weights(geo.n))
+    un = u[:, 0] * geo.n_r + u[:, 1] * geo.n_y
+    flux = 2.0 * jnp.pi * jnp.sum(w * state.y * un * state.r * geo.s_t)
+    return flux / volume(geo)

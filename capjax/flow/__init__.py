@@ -1,0 +1,1 @@
+"""Stokes flow around the membrane: far fields and the boundary integral solve."""

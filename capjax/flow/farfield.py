@@ -1,0 +1,30 @@
+r"""Imposed far-field flows, components ordered (radial, axial)."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+
+class AbstractFarField(eqx.Module):
+    def velocity(self, r: Array, y: Array) -> Float[Array, "n1 2"]:
+        raise NotImplementedError
+
+
+class Quiescent(AbstractFarField):
+    """Fluid at rest at infinity."""
+
+    def velocity(self, r, y):
+        return jnp.zeros(r.shape + (2,), dtype=r.dtype)
+
+
+class Extensional(AbstractFarField):
+    r"""Uniaxial extension $\mathbf u^\infty=Ca_f\,\mathrm{diag}(2,-1,-1)\,\mathbf x$ with the
+    stretching direction along the symmetry axis $y$ (the paper's eq. 1): $u_r=-Ca_f\,r$,
+    $u_y=2Ca_f\,y$. In capjax's units $Ca_f=\mu e a/E_s$ is the strain rate."""
+
+    rate: Float[Array, ""] | float
+
+    def velocity(self, r, y):
+        return jnp.stack([-self.rate * r, 2.0 * self.rate * y], -1)

@@ -1,0 +1,1 @@
+"""Meridian geometry: spectral calculus, curvatures, integrals and rest shapes."""

@@ -1,0 +1,1 @@
+"""Output: NetCDF datasets and figures."""
