@@ -82,7 +82,7 @@ class Scene:
         check_range("membrane.tension", self.tension, 0.0, None, lo_open=True)
         check_range("membrane.kappa_b", self.kappa_b, 0.0, 1.0)
         check_range("membrane.c0", self.c0, -100.0, 100.0)
-        check_range("flow.Ca_f", self.Ca_f, 0.0, 10.0)
+        check_range("flow.Ca_f", self.Ca_f, -10.0, 10.0)
         check_range("flow.viscosity_ratio", self.viscosity_ratio, 1e-3, 1e3)
         check_range("flow.kinematic_factor", self.kinematic_factor, 0.0, None, lo_open=True)
         check_range("run.t_end", self.t_end, 0.0, None, lo_open=True)

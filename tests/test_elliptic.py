@@ -9,6 +9,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+import functools
 import math
 import warnings
 
@@ -130,7 +131,9 @@ def test_grad_vs_finite_differences(f, m):
     assert np.isfinite(g)
     ref = sps.ellipk if f is ellipk else sps.ellipe
     fd = _fd8(ref, m, h)
-    # Round-off of the difference quotient ~ 2 eps |f| / h (sum |w_j| ~ 2.1), relative to |f'|.
+    # Round-off of the difference quotient ~ 2 eps |f| / h (sum |w_j| ~ 2.1) dominates:
+    # measured <= 2e-12 relative for K', and 6e-7 for E' at m = 1 - 1e-8 where h ~ 7e-12
+    # (E' there is checked to 2e-14 against the analytic formula instead).
     tol = 10 * EPS * abs(ref(m)) / h + 1e-14 * abs(fd)
     assert abs(g - fd) <= tol, (g, fd, tol)
 
@@ -142,14 +145,13 @@ def test_grad_at_zero_exact():
 
 
 def test_grad_vs_analytic_formula():
-    # Away from m = 0 (where the closed form cancels) the closed form in scipy K, E is a
-    # valid reference; our Taylor branch (|m| < 1/4) and closed branch both agree to
-    # measured 3e-16 (m = 1 - 1e-8: 1e-15, limited by K(m)*(1-m) rounding).
+    # Away from m = 0 the closed form in scipy K, E is a valid reference. Measured max
+    # rel. difference 7e-15 (K') / 8e-15 (E'), at m ~ 0.05 where the *reference* cancels
+    # (E - (1-m)K ~ 0.04 vs K ~ 1.6, i.e. ~40 eps) while we use the Taylor branch.
     m = np.concatenate([np.linspace(0.05, 0.99, 95), 1 - np.logspace(-12, -2, 11)])
     gk = np.asarray(jax.vmap(jax.grad(ellipk))(m))
     ge = np.asarray(jax.vmap(jax.grad(ellipe))(m))
     np.testing.assert_allclose(gk, _dk_ref(m), rtol=2e-14)
-    # dE/dm = (E - K)/(2m) has mild cancellation near m = 0.05 (E - K ~ 0.04): 2e-14 rtol.
     np.testing.assert_allclose(ge, _de_ref(m), rtol=2e-14)
 
 
@@ -166,16 +168,18 @@ def test_grad_taylor_branch_continuity():
 def test_second_derivatives():
     # jax.hessian differentiates the custom_jvp rule, which is itself written in terms of
     # ellipk/ellipe; compare with 8th-order FD of the (already validated) analytic first
-    # derivative: FD round-off ~ 10 eps |f'| / h ~ 1e-12 relative with h = 1e-3 (1-m).
-    for m in (0.1, 0.3, 0.6, 0.9, 0.99):
-        h = 1e-3 * (1 - m)
-        hk = float(jax.hessian(ellipk)(m))
-        he = float(jax.hessian(ellipe)(m))
-        np.testing.assert_allclose(hk, _fd8(_dk_ref, m, h), rtol=1e-10)
-        np.testing.assert_allclose(he, _fd8(_de_ref, m, h), rtol=1e-10)
+    # derivative: FD round-off ~ 10 eps |f'| / h ~ 1e-12 relative with h = 1e-3 (1-m);
+    # measured <= 8e-12.
+    m = np.array([0.0, 0.1, 0.3, 0.6, 0.9, 0.99])
+    hk = np.asarray(jax.jit(jax.vmap(jax.hessian(ellipk)))(m))
+    he = np.asarray(jax.jit(jax.vmap(jax.hessian(ellipe)))(m))
+    for i in range(1, len(m)):
+        h = 1e-3 * (1 - m[i])
+        np.testing.assert_allclose(hk[i], _fd8(_dk_ref, m[i], h), rtol=1e-10)
+        np.testing.assert_allclose(he[i], _fd8(_de_ref, m[i], h), rtol=1e-10)
     # At m = 0: K''(0) = pi/2 * 2 * (3/8)^2 = 9 pi/64, E''(0) = -3 pi/64 (series 17.3.11-12).
-    assert abs(float(jax.hessian(ellipk)(0.0)) - 9 * PI / 64) <= 2 * EPS
-    assert abs(float(jax.hessian(ellipe)(0.0)) + 3 * PI / 64) <= 2 * EPS
+    assert abs(hk[0] - 9 * PI / 64) <= 2 * EPS
+    assert abs(he[0] + 3 * PI / 64) <= 2 * EPS
 
 
 def test_jit_vmap():
@@ -189,16 +193,16 @@ def test_jit_vmap():
         assert np.all(np.isfinite(g1))
         # Different evaluation order (vmap-of-grad vs grad-of-sum): measured 1.4e-15.
         np.testing.assert_allclose(g1, g2, rtol=1e-14)
+    # ring_integrals is jitted internally; check it under an outer jit+vmap. Same
+    # tolerance reasoning: a few ulp of J_{n,0} (the Horner chain may contract differently).
     r = ring_integrals(m, 5, 3)
     assert r.shape == (37, 4)
-    # Same: a few ulp of J_{n,0} (the ~130-step Horner may be contracted differently).
-    np.testing.assert_allclose(jax.jit(ring_integrals, static_argnums=(1, 2))(m, 5, 3), r,
-                               rtol=0, atol=8 * EPS * float(jnp.max(r[:, 0])))
-    np.testing.assert_allclose(jax.vmap(lambda x: ring_integrals(x, 5, 3))(m), r,
-                               rtol=0, atol=8 * EPS * float(jnp.max(r[:, 0])))
+    rv = jax.jit(jax.vmap(lambda x: ring_integrals(x, 5, 3)))(m)
+    np.testing.assert_allclose(rv, r, rtol=0, atol=8 * EPS * float(jnp.max(r[:, 0])))
     # ND input keeps its shape and gains a trailing k axis.
-    assert ring_integrals(jnp.zeros((2, 3)), 3, 1).shape == (2, 3, 2)
-    assert ring_integrals(0.2, 1, 0).shape == (1,)
+    # (eval_shape: no compilation needed)
+    assert jax.eval_shape(lambda x: ring_integrals(x, 3, 1), jnp.zeros((2, 3))).shape == (2, 3, 2)
+    assert jax.eval_shape(lambda x: ring_integrals(x, 1, 0), 0.2).shape == (1,)
 
 
 # ---------------------------------------------------------------------------
@@ -240,17 +244,14 @@ def test_ring_special_cases_closed_forms():
     # J_{1,0} = K, J_{3,0} = E/(1-m), J_{5,0} = (2(2-m)E - (1-m)K)/(3(1-m)^2), each checked
     # against quad too (test_ring_vs_quad covers k = 0); here against scipy K, E on a grid
     # of the closed-form branch, where they are the implementation (measured <= 4e-16).
-    m = np.linspace(0.7, 1 - 1e-9, 200)
+    # The series branch (m < 0.7) has no cancellation for k = 0 either: measured <= 2e-16.
+    # Tolerances: 4 eps (K, E/(1-m): 2 roundings), 8 eps for the 5-operation J_{5,0}.
+    m = np.concatenate([np.linspace(0.0, 0.69, 70), np.linspace(0.7, 1 - 1e-9, 200)])
     K, E = sps.ellipk(m), sps.ellipe(m)
     np.testing.assert_allclose(ring_integrals(m, 1, 0)[:, 0], K, rtol=4 * EPS)
     np.testing.assert_allclose(ring_integrals(m, 3, 0)[:, 0], E / (1 - m), rtol=4 * EPS)
     j5 = (2 * (2 - m) * E - (1 - m) * K) / (3 * (1 - m) ** 2)
     np.testing.assert_allclose(ring_integrals(m, 5, 0)[:, 0], j5, rtol=8 * EPS)
-    # Series branch at small m (no cancellation there either): measured <= 2e-16.
-    m = np.linspace(0.0, 0.69, 70)
-    K, E = sps.ellipk(m), sps.ellipe(m)
-    np.testing.assert_allclose(ring_integrals(m, 1, 0)[:, 0], K, rtol=4 * EPS)
-    np.testing.assert_allclose(ring_integrals(m, 3, 0)[:, 0], E / (1 - m), rtol=4 * EPS)
 
 
 @pytest.mark.parametrize("n", [1, 3, 5])
@@ -294,36 +295,71 @@ def test_ring_phi_identity_random_geometry():
                 # R^2 itself carries a rounding error ~eps * a^2 / R^2 (cancellation in
                 # s^2 + s0^2 - 2 s s0 cos phi), amplified by n/2; the draws keep
                 # 1 - m >~ 1e-3, so 1e-12 relative to the k = 0 integral is conservative
-                # (measured <= 3e-15).
+                # (measured 4.3e-15; min 1 - m over the draws is 0.02).
                 assert abs(ours[k] - v) <= 1e-12 * ours[0], (xh, s, s0, n, k, ours[k], v)
+
+
+@functools.cache
+def _ring_jet(n, second):
+    """jit(x -> (J, dJ/dm[, d2J/dm2])) elementwise, via forward mode (one compile)."""
+    f = lambda x: ring_integrals(x, n, 3)  # noqa: E731
+    d1 = lambda x: jax.jvp(f, (x,), (jnp.ones_like(x),))  # noqa: E731
+    if not second:
+        return jax.jit(d1)
+
+    def d2(x):
+        (J, dJ), (_, d2J) = jax.jvp(d1, (x,), (jnp.ones_like(x),))
+        return J, dJ, d2J
+
+    return jax.jit(d2)
+
+
+# One batched evaluation per n: special points, then 8th-order FD stencils about 0.3 and
+# 0.8 (one on each branch). h = 2^-13 makes the stencil points exact floats.
+_SPECIAL = [0.0, 1e-12, 0.5, np.nextafter(el._M_SWITCH, 0.0), el._M_SWITCH, 0.9, 1 - 1e-9]
+_H = 2.0**-13
+_CENTERS = [0.3, 0.8]
+_PTS = jnp.asarray(_SPECIAL + [c + j * _H for c in _CENTERS for j in range(-4, 5)])
 
 
 @pytest.mark.parametrize("n", [1, 3, 5])
 def test_ring_grads_finite(n):
-    ms = jnp.asarray([0.0, 1e-12, 0.5, np.nextafter(el._M_SWITCH, 0.0), el._M_SWITCH, 0.9, 1 - 1e-9])
-    jac_fn = jax.jit(jax.vmap(jax.jacfwd(lambda x: ring_integrals(x, n, 3))))
-    jac = np.asarray(jac_fn(ms))
-    assert np.all(np.isfinite(jac))
-    grad = np.asarray(jax.jit(jax.grad(lambda x: ring_integrals(x, n, 3).sum()))(ms))
-    assert np.all(np.isfinite(grad))
-    np.testing.assert_allclose(grad, jac.sum(-1), rtol=1e-14)
+    special, h, centers = _SPECIAL, _H, _CENTERS
+    second = n == 5  # second derivatives only for n = 5 (compile time)
+    out = _ring_jet(n, second)(_PTS)
+    out = [np.asarray(o) for o in out]
+    J, dJ = out[0], out[1]
+    ns = len(special)
+    assert np.all(np.isfinite(dJ[:ns])) and np.all(np.isfinite(J[:ns]))
     # dJ_{n,k}/dm at m = 0 is the exact series coefficient
-    # a_{1,k} = pi/2 * (n/2) * sum_i C(k,i) 2^i (-1)^{k-i} (1/2)_{1+i}/(1+i)!.
+    # a_{1,k} = pi/2 * (n/2) * sum_i C(k,i) 2^i (-1)^{k-i} (1/2)_{1+i}/(1+i)!  (to 2 ulp).
     g = [1.0, 0.5, 3 / 8, 5 / 16, 35 / 128]
     a1 = [PI / 2 * n / 2 * sum(math.comb(k, i) * 2**i * (-1) ** (k - i) * g[1 + i] for i in range(k + 1))
           for k in range(4)]
-    np.testing.assert_allclose(jac[0], a1, rtol=2 * EPS, atol=2 * EPS)
-    # Derivative vs FD on both branches (8th order, h = 1e-4: round-off ~ 1e-12 relative).
-    h = 2.0**-13  # exact stencil points (see test_grad_vs_finite_differences)
-    m = jnp.asarray([0.3, 0.8])
-    fd = _fd8(lambda x: np.asarray(ring_integrals(x, n, 3)), m, h)
-    d = np.asarray(jac_fn(m))
-    for di, fi in zip(d, fd):
-        np.testing.assert_allclose(di, fi, rtol=1e-10, atol=1e-10 * abs(di[0]))
-    # Second derivative (jax.hessian through the custom JVPs) vs FD of the first.
-    hess = jax.jit(jax.vmap(jax.hessian(lambda x: ring_integrals(x, n, 3)[3])))
-    fd2 = _fd8(lambda x: np.asarray(jac_fn(x))[:, 3], m, h)
-    np.testing.assert_allclose(np.asarray(hess(m)), fd2, rtol=1e-9)
+    np.testing.assert_allclose(dJ[0], a1, rtol=2 * EPS, atol=2 * EPS)
+
+    def fd(vals, c):
+        blk = vals[ns + 9 * c: ns + 9 * (c + 1)]  # rows for offsets -4..4
+        return sum(w * (blk[4 + j] - blk[4 - j]) for j, w in _FD8.items()) / h
+
+    for c in range(len(centers)):
+        row = ns + 9 * c + 4
+        # FD round-off ~ 10 eps |J| / h ~ 2e-11 relative to J_{n,0}; truncation ~h^8, negligible.
+        np.testing.assert_allclose(dJ[row], fd(J, c), rtol=1e-10, atol=1e-10 * abs(J[row, 0]))
+        if second:
+            # d2J via forward-over-forward through the custom JVPs vs FD of dJ.
+            np.testing.assert_allclose(out[2][row], fd(dJ, c), rtol=1e-9, atol=1e-9 * abs(dJ[row, 0]))
+
+
+def test_ring_reverse_mode():
+    # Reverse mode (jax.grad) is finite at m = 0, at/around the switch and near 1, and
+    # matches forward mode (same arithmetic up to summation order: 1e-14).
+    # (same points as test_ring_grads_finite, so the cached forward jet is reused)
+    f = lambda x: ring_integrals(x, 5, 3)  # noqa: E731
+    grad = np.asarray(jax.jit(jax.grad(lambda x: f(x).sum()))(_PTS))
+    assert np.all(np.isfinite(grad))
+    dJ = _ring_jet(5, True)(_PTS)[1]
+    np.testing.assert_allclose(grad, np.asarray(dJ).sum(-1), rtol=1e-14)
 
 
 def test_ring_endpoint_and_errors():

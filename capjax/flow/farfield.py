@@ -22,7 +22,8 @@ class Quiescent(AbstractFarField):
 class Extensional(AbstractFarField):
     r"""Uniaxial extension $\mathbf u^\infty=Ca_f\,\mathrm{diag}(2,-1,-1)\,\mathbf x$ with the
     stretching direction along the symmetry axis $y$ (the paper's eq. 1): $u_r=-Ca_f\,r$,
-    $u_y=2Ca_f\,y$. In capjax's units $Ca_f=\mu e a/E_s$ is the strain rate."""
+    $u_y=2Ca_f\,y$. In capjax's units $Ca_f=\mu e a/E_s$ is the strain rate; $Ca_f<0$ is
+    biaxial extension (compression along the axis)."""
 
     rate: Float[Array, ""] | float
 

@@ -273,6 +273,12 @@ def _ellipe_jvp(primals, tangents):
     return E, de * dm
 
 
+# jitted entry points: eager callers (and eager grad/hessian) then run compiled code
+# instead of dispatching dozens of tiny ops one by one; inside an outer jit they inline.
+_ellipk_jit = jax.jit(_ellipk)
+_ellipe_jit = jax.jit(_ellipe)
+
+
 def ellipk(m: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
     r"""Complete elliptic integral of the first kind, parameter convention.
 
@@ -289,7 +295,7 @@ def ellipk(m: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
       $|m| < 1/4$ so that $K'(0) = \pi/8$ exactly and higher derivatives
       (e.g. `jax.hessian`) are finite.
     """
-    return _ellipk(_as_f64(m))
+    return _ellipk_jit(_as_f64(m))
 
 
 def ellipe(m: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
@@ -306,7 +312,7 @@ def ellipe(m: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
     * Derivative (custom JVP): $E'(m) = \dfrac{E - K}{2m}$, Taylor series for
       $|m| < 1/4$ ($E'(0) = -\pi/8$); $E'(1) = -\infty$.
     """
-    return _ellipe(_as_f64(m))
+    return _ellipe_jit(_as_f64(m))
 
 
 # ---------------------------------------------------------------------------

@@ -1,0 +1,96 @@
+"""Time integration: conservation, failure events, batching and gradients."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import capjax
+from capjax.integrate.solve import simulate
+
+
+def _model(n=12, ca=0.02, C=1.0, shape="sphere", law=None, lam=1.0, bending=None):
+    r, y = capjax.sphere(n) if shape == "sphere" else capjax.evans_fung(n)
+    law = capjax.Skalak.from_young(1.0, C) if law is None else law
+    return capjax.CapsuleModel.create(r, y, law, capjax.Extensional(ca), bending, viscosity_ratio=lam)
+
+
+def test_volume_conserved_discocyte():
+    # lambda = 1: the single layer is divergence free, so volume drift measures the
+    # quadrature error only. Discocyte, Ca_f = 0.1, t in [0, 5]: measured 1.3e-5 at N = 48
+    # (4e-4 at N = 24, where the rim is under-resolved): the drift is a resolution indicator.
+    model = _model(48, 0.1, shape="discocyte", bending=capjax.Bending(1e-3))
+    traj = eqx.filter_jit(simulate)(model, 5.0, jnp.array([1.0, 2.5]), steady_tol=None)
+    assert traj.status() == "end_time"
+    v0 = float(capjax.volume(capjax.geometry(model.rest.r, model.rest.y)))
+    v1 = float(capjax.volume(capjax.geometry(traj.state_final.r, traj.state_final.y)))
+    assert abs(v1 / v0 - 1) < 5e-5
+
+
+def test_poles_merging_is_a_named_event_with_trajectory_kept():
+    # a drop (no elastic resistance) in biaxial compression flattens until its poles meet
+    r, y = capjax.evans_fung(16)
+    model = capjax.CapsuleModel.create(r, y, capjax.ConstantTension(0.2), capjax.Extensional(-0.5))
+    traj = eqx.filter_jit(simulate)(model, 50.0, jnp.linspace(0.1, 50.0, 20))
+    assert traj.status() == "poles_merging"
+    assert "poles approached" in traj.diagnosis()
+    valid = np.isfinite(np.asarray(traj.ts))
+    assert valid.sum() >= 2 and not valid.all()
+    assert np.all(np.isfinite(np.asarray(traj.states.r)[valid]))
+    assert float(traj.state_final.y[0] - traj.state_final.y[-1]) < 0.06
+
+
+def test_batch_of_capillary_numbers_is_one_vmapped_solve():
+    cas = jnp.array([0.01, 0.02, 0.04])
+
+    def final_d(ca):
+        model = _model(12, ca)
+        traj = simulate(model, 3.0, None, steady_tol=None)
+        return capjax.deformation(traj.state_final.r, traj.state_final.y)
+
+    batch = jax.jit(jax.vmap(final_d))(cas)
+    single = jnp.array([jax.jit(final_d)(c) for c in cas])
+    np.testing.assert_allclose(batch, single, rtol=1e-9)
+    assert np.all(np.diff(np.asarray(batch)) > 0)
+
+
+def test_fixed_step_euler_baseline_agrees():
+    model = _model(12, 0.02)
+    tsit = simulate(model, 2.0, None, steady_tol=None, rtol=1e-9, atol=1e-11)
+    euler = simulate(model, 2.0, None, solver="euler", dt0=2e-3, steady_tol=None)
+    d_t = float(capjax.deformation(tsit.state_final.r, tsit.state_final.y))
+    d_e = float(capjax.deformation(euler.state_final.r, euler.state_final.y))
+    # first-order Euler at dt = 2e-3: relative error O(dt / tau) ~ 1e-3
+    assert abs(d_e - d_t) < 3e-3 * abs(d_t)
+
+
+def test_gradient_of_deformation_matches_central_differences():
+    # D at t = 40 (steady to ~1e-5 at Ca_f = 0.02) as a function of (Ca_f, C);
+    # central differences with h = 1e-4 relative have truncation ~1e-8 and the
+    # solve at rtol 1e-10 adds noise ~1e-10 / h = 1e-6 relative: assert 1e-4.
+    def d_of(params):
+        ca, c = params
+        model = _model(12, ca, C=c)
+        traj = simulate(model, 40.0, None, steady_tol=None, rtol=1e-10, atol=1e-12, max_steps=4000)
+        return capjax.deformation(traj.state_final.r, traj.state_final.y)
+
+    p = jnp.array([0.02, 2.0])
+    grad = jax.jit(jax.grad(d_of))(p)
+    f = jax.jit(d_of)
+    for k in range(2):
+        h = 1e-4 * p[k]
+        e = jnp.zeros(2).at[k].set(h)
+        fd = (f(p + e) - f(p - e)) / (2 * h)
+        assert np.isfinite(float(grad[k]))
+        assert abs(float(grad[k] - fd)) < 1e-4 * abs(float(fd)), (k, float(grad[k]), float(fd))
+
+
+def test_bad_run_controls_are_named():
+    model = _model(12)
+    with pytest.raises(ValueError, match="t1"):
+        simulate(model, -1.0)
+    with pytest.raises(ValueError, match="solver"):
+        simulate(model, 1.0, solver="rk4")
+    with pytest.raises(ValueError, match="dt0"):
+        simulate(model, 1.0, solver="euler")
