@@ -123,20 +123,20 @@ class CapsuleModel(eqx.Module):
         return u
 
     def vector_field(self, t, state: State, args=None) -> State:
-        u = self.kinematic_factor * self.velocity(state)
-        u_y = u[:, 1] - centroid_velocity(state, u)
+        tr = self.tractions(state)
+        u = self.kinematic_factor * self.velocity(state, tr)
+        u_y = u[:, 1] - centroid_velocity(tr.geo, u)
         return State(r=u[:, 0].at[0].set(0.0).at[-1].set(0.0), y=u_y)
 
 
-def centroid_velocity(state: State, u: Float[Array, "n1 2"]) -> Float[Array, ""]:
+def centroid_velocity(geo: Geometry, u: Float[Array, "n1 2"]) -> Float[Array, ""]:
     r"""Axial centroid velocity $\dot y_c=\frac1V\oint y\,(\mathbf u\cdot\mathbf n)\,dS$.
 
     Subtracting it removes the rigid axial translation, which the stagnation point
     of an extensional flow amplifies as $e^{2Ca_f t}$ from round-off: the gauge of
     the axial position is fixed at the origin (the paper's set-up). For a
     symmetric scene it is zero up to round-off."""
-    geo = geometry(state.r, state.y)
     w = jnp.asarray(spectral.odd_integral_weights(geo.n))
     un = u[:, 0] * geo.n_r + u[:, 1] * geo.n_y
-    flux = 2.0 * jnp.pi * jnp.sum(w * state.y * un * state.r * geo.s_t)
+    flux = 2.0 * jnp.pi * jnp.sum(w * geo.y * un * geo.r * geo.s_t)
     return flux / volume(geo)
