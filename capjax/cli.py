@@ -1,65 +1,158 @@
-"""Command line: `capjax run SCENE.toml`, `capjax info SCENE.toml`."""
+"""Command line (typer): `capjax run SCENE`, `capjax plot RESULT.nc`, `capjax info SCENE`.
+
+Exit codes: 0 the run reached a steady state or its end time; 2 bad input
+(scene, options, files); 3 a numerical failure (the partial result is kept
+and written); 130 interrupted (the result so far is written; `--resume`).
+"""
 
 from __future__ import annotations
 
-import argparse
+import dataclasses
 import sys
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+EXIT_OK, EXIT_BAD_INPUT, EXIT_NUMERICAL, EXIT_INTERRUPTED = 0, 2, 3, 130
+
+app = typer.Typer(
+    name="capjax",
+    help="Axisymmetric boundary-integral simulator of elastic capsules and red blood cells in Stokes flow.",
+    epilog="Exit codes: 0 steady state or end time reached; 2 bad input; 3 numerical failure (partial result "
+           "kept); 130 interrupted. Example: capjax run examples/discocyte_extensional.toml --out out",
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="capjax", description="Axisymmetric boundary-integral capsule simulator")
-    sub = parser.add_subparsers(dest="command", required=True)
-    p_run = sub.add_parser("run", help="integrate a scene; writes OUT/NAME.nc and OUT/NAME.png")
-    p_run.add_argument("scene", help="scene file (TOML)")
-    p_run.add_argument("-o", "--out", default="out", help="output folder (default: out)")
-    p_run.add_argument("--no-figure", action="store_true", help="skip the figure")
-    p_run.add_argument("--progress", action="store_true", help="show a progress bar")
-    p_run.add_argument("--n", type=int, default=None, help="override the scene's number of intervals")
-    p_info = sub.add_parser("info", help="print the resolved scene")
-    p_info.add_argument("scene")
-    args = parser.parse_args(argv)
+def _fail(message: str, code: int = EXIT_BAD_INPUT):
+    typer.echo(f"capjax: error: {message}", err=True)
+    raise typer.Exit(code)
 
-    import jax
 
-    jax.config.update("jax_enable_x64", True)
+def _load_scene(path: Path, n: int | None = None):
     from .scene import Scene
 
     try:
-        scene = Scene.from_toml(args.scene)
-        if getattr(args, "n", None):
-            import dataclasses
+        scene = Scene.from_toml(path)
+        if n is not None:
+            scene = dataclasses.replace(scene, n=n)
+    except ValueError as e:
+        _fail(str(e))
+    return scene
 
-            scene = dataclasses.replace(scene, n=args.n)
-    except (ValueError, OSError) as e:
-        print(f"capjax: error: {e}", file=sys.stderr)
-        return 2
-    if args.command == "info":
-        for k, v in scene.as_dict().items():
-            print(f"{k:18s} {v}")
-        return 0
+
+@app.command()
+def run(
+    scene_file: Path = typer.Argument(..., metavar="SCENE", help="scene file (TOML); see README 'Scene files'"),
+    out: Path = typer.Option(Path("out"), "--out", "-o", help="output folder: writes OUT/NAME.nc (and OUT/NAME.png)"),
+    n: Optional[int] = typer.Option(None, "--n", help="override the scene's number of intervals N (even, 8..256)"),
+    progress: Optional[bool] = typer.Option(None, "--progress/--no-progress",
+                                            help="progress bar over simulated time",
+                                            show_default="on when stderr is a terminal"),
+    figure: bool = typer.Option(True, "--figure/--no-figure", help="write the shape figure OUT/NAME.png"),
+    resume: bool = typer.Option(False, "--resume", help="continue the run stored in OUT/NAME.nc from its last state"),
+):
+    """Integrate a scene, writing the NetCDF result as the run goes.
+
+    The result file (xarray.open_dataset) is rewritten atomically after segments of the run,
+    so an interrupted or failed run keeps everything computed; `--resume` carries it on.
+    It holds every snapshot (shape, tensions, D, area change, error estimate, ...) and, as
+    attributes, the resolved scene (JSON), status, diagnosis and solver statistics.
+    """
+    scene = _load_scene(scene_file, n)
     from .run import run_scene
-    from .io.netcdf import write
-    from pathlib import Path
 
-    traj, ds = run_scene(scene, progress=args.progress)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    nc = out / f"{scene.name}.nc"
-    write(ds, nc)
-    print(f"status: {ds.attrs['status']} -- {ds.attrs['diagnosis']}")
-    print(f"t_final = {ds.attrs['t_final']:.4g}, steps = {ds.attrs['num_steps']}, wall = {ds.attrs['wall_time_s']:.1f} s")
+    show = sys.stderr.isatty() if progress is None else progress
+    try:
+        res = run_scene(scene, out, progress=show, resume=resume)
+    except ValueError as e:  # raised before anything compiles: scene, resume checks
+        _fail(str(e))
+    except KeyboardInterrupt:
+        typer.echo(f"interrupted; the result so far is in {out / (scene.name + '.nc')} (continue with --resume)", err=True)
+        raise typer.Exit(EXIT_INTERRUPTED)
+    ds = res.dataset
+    typer.echo(f"status: {res.status} -- {res.diagnosis}")
+    if res.segments == 0 and resume:
+        typer.echo("nothing to resume: the stored run has already finished")
+    typer.echo(f"t_final = {res.t_final:.4g} t_H, steps = {ds.attrs['num_steps']}, segments = {res.segments} "
+               f"(compiles {res.compiles}, after the first segment {res.compiles_after_first_segment}), "
+               f"wall = {res.wall_time_s:.1f} s")
     last = ds.isel(time=-1)
-    print(f"D = {float(last.deformation):.5f}, area change = {float(last.area_change_percent):.3f} %, "
-          f"volume drift = {float(last.volume_drift):.2e}, error estimate = {ds.attrs['error_estimate_spectral_tail']:.1e}")
-    print(f"wrote {nc}")
-    if not args.no_figure:
-        from .io.figures import plot_result
+    typer.echo(f"D = {float(last.deformation):.5f}, area change = {float(last.area_change_percent):.3f} %, "
+               f"volume drift = {float(last.volume_drift):.2e}, error estimate = {ds.attrs['error_estimate_spectral_tail']:.1e}")
+    typer.echo(f"wrote {res.path}")
+    if figure:
+        from .io.figures import shape_figure
 
-        png = out / f"{scene.name}.png"
-        plot_result(ds, png, title=f"{scene.name}: {ds.attrs['status']}")
-        print(f"wrote {png}")
-    ok = ds.attrs["status"] in ("steady_state", "end_time")
-    return 0 if ok else 3
+        png = Path(out) / f"{scene.name}.png"
+        shape_figure(ds, png, title=f"{scene.name}: {res.status}")
+        typer.echo(f"wrote {png}")
+    raise typer.Exit(EXIT_OK if res.ok else EXIT_NUMERICAL)
+
+
+@app.command()
+def plot(
+    result: Path = typer.Argument(..., metavar="RESULT.nc", help="a result file written by `capjax run`"),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="figure file",
+                                       show_default="RESULT_summary.png next to RESULT.nc"),
+    times: Optional[str] = typer.Option(None, "--times", help="comma-separated times (in t_H) for the shapes and tensions"),
+    shapes_only: bool = typer.Option(False, "--shapes-only", help="only the shape figure"),
+):
+    """Figures from a saved result: shapes mirrored about the axis, D and area change against
+    time, tensions T_s, T_phi, T_m (and pressures, if stored) along the arc length."""
+    from .io import figures, netcdf
+
+    try:
+        ds = netcdf.load(result)
+        ts = None if not times else [float(x) for x in times.split(",") if x.strip()]
+    except ValueError as e:
+        _fail(str(e) if "could not convert" not in str(e) else f"--times: expected numbers separated by commas, got {times!r}")
+    missing = [v for v in ("r", "y", "arc_length", "deformation") if v not in ds]
+    if missing:
+        _fail(f"{result}: not a capjax result (no {', '.join(missing)})")
+    png = out or result.with_name(result.stem + ("_shapes.png" if shapes_only else "_summary.png"))
+    title = f"{result.stem}: {ds.attrs.get('status', '')}"
+    (figures.shape_figure if shapes_only else figures.summary_figure)(ds, png, times=ts, title=title)
+    typer.echo(f"wrote {png}")
+
+
+@app.command()
+def info(scene_file: Path = typer.Argument(..., metavar="SCENE", help="scene file (TOML)")):
+    """Print the resolved scene: nondimensional groups (given or derived from [physical]), time scales,
+    physical inputs and scales."""
+    scene = _load_scene(scene_file)
+    typer.echo(f"scene {scene.name}: {scene.shape} (N = {scene.n}), {scene.law} membrane, {scene.flow} flow")
+    if scene.description:
+        typer.echo(f"  {scene.description}")
+    typer.echo("nondimensional groups:")
+    for name, value, origin in scene.groups():
+        typer.echo(f"  {name:24s} {value:<12.6g} {origin}")
+    typer.echo("time scales:")
+    for name, value, sec in scene.time_scales():
+        s = "" if sec is None else f"  = {sec:.4g} s"
+        typer.echo(f"  {name:34s} {value:10.4g} t_H{s}")
+    if scene.physical is not None:
+        typer.echo("physical inputs:")
+        for k, v in scene.physical.inputs:
+            typer.echo(f"  {k:24s} {v}")
+        units = {"a": "m", "E_s": "N/m", "mu": "Pa s", "t_H": "s"}
+        typer.echo("scales: " + ", ".join(f"{k} = {v:.4g} {units[k]}" for k, v in scene.physical.scales))
+    typer.echo(f"run: solver {scene.solver}, rtol {scene.rtol:g}, atol {scene.atol:g}, steady_tol {scene.steady_tol:g}, "
+               f"max_steps {scene.max_steps}")
+
+
+def main(argv=None) -> int:
+    """Console entry point (`capjax = capjax.cli:main`); returns the exit code."""
+    try:
+        app(args=argv, prog_name="capjax")
+    except SystemExit as e:
+        return e.code if isinstance(e.code, int) else (0 if e.code is None else EXIT_BAD_INPUT)
+    return EXIT_OK
 
 
 if __name__ == "__main__":

@@ -1,48 +1,384 @@
-"""Run a scene end to end: build, integrate, diagnose, write."""
+r"""Run a scene in segments, writing the result file as the run goes.
+
+The time axis is cut at the save times, $0<t_1<\dots<t_K=t_{end}$. Each segment
+$[t_{k-1},t_k]$ is one call of a single compiled function `integrate_segment`
+(model, state, $t_0$, $t_1$ and the first step are traced inputs, so it compiles
+once for any number of segments), followed by one compiled `snapshot` of the
+end state. After a segment the whole result is rewritten atomically
+(`io.netcdf.write`: temporary file + rename), so the file on disk is always
+complete and readable. A write costs ~0.2 s whatever the size (HDF5 metadata),
+so writes are spaced to keep them below `io_fraction` (10 %) of the wall time:
+a hard kill loses at most that much work; a numerical failure, an exception or
+Ctrl-C loses nothing (the file is written on the way out). The events (steady
+state, poles merging, mesh tangling, non-finite state) and the step budget stop
+the run with their named diagnosis, as in `simulate`.
+
+A segment's result is a pure function of (state, $t_0$, $t_1$, first step), and
+the first step is the previous segment's mean step, computed from what the file
+stores (times, steps per segment). `resume` reads the last state from an
+existing file and carries on along the same save grid: the resumed run takes
+exactly the steps the uninterrupted run takes.
+"""
 
 from __future__ import annotations
 
+import dataclasses
+import math
+import sys
 import time
+from pathlib import Path
+from typing import Callable
+
+import diffrax
 import equinox as eqx
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from . import __version__
-from .diagnostics import snapshots
-from .integrate.solve import simulate
-from .scene import Scene
+from .capsule import CapsuleModel, State
+from .diagnostics import snapshot
+from .integrate import events
+from .integrate.solve import Trajectory, _solver
+from .io import netcdf
+from .scene import RESUMABLE_CHANGES, Scene
+
+RUNNING = "running"
+INTERRUPTED = "interrupted"
+DIAGNOSIS = {
+    **events.DIAGNOSIS,
+    RUNNING: "the run was in progress when this file was written (continue it with `capjax run --resume`)",
+    INTERRUPTED: "the run was interrupted; the file holds every segment completed (continue it with `capjax run --resume`)",
+}
+SUCCESS = ("steady_state", "end_time")
+_STAGES = {"tsit5": 6, "kvaerno5": 5, "euler": 1}
 
 
-def run_scene(scene: Scene, progress: bool = False):
-    """Integrate `scene`; returns `(trajectory, dataset)`. The dataset holds every
-    saved snapshot up to the stopping time plus the final state, and the run's
-    status, diagnosis, solver statistics, wall time and error estimate."""
-    import jax.numpy as jnp
+class Segment(eqx.Module):
+    """One segment's outcome: the end state and time, why it stopped, and its cost."""
 
-    model = scene.build()
-    ts = scene.save_times()
-    t0 = time.perf_counter()
-    traj = eqx.filter_jit(simulate)(
-        model, scene.t_end, jnp.asarray(ts), solver=scene.solver, rtol=scene.rtol, atol=scene.atol,
-        dt0=scene.dt, max_steps=scene.max_steps, steady_tol=scene.steady_tol, progress=progress,
+    state: State
+    t: jax.Array
+    event_mask: jax.Array
+    max_steps_reached: jax.Array
+    failed: jax.Array
+    num_steps: jax.Array
+
+
+def integrate_segment(model: CapsuleModel, state: State, t0, t1, dt0, *, solver: str = "tsit5", rtol: float = 1e-6,
+                      atol: float = 1e-8, dt: float | None = None, max_steps: int = 20000, steady_tol: float = 1e-5,
+                      pole_gap: float = 0.05, spacing_ratio: float = 0.05) -> Segment:
+    """Integrate from `state` at `t0` to `t1` (or the first event), first trying the step
+    `dt0` (adaptive solvers; Euler steps by the fixed `dt`). Jit it with the options static
+    and `t0, t1, dt0` as arrays: one compile serves every segment."""
+    vf = lambda t, y, args: model.vector_field(t, y, args)  # noqa: E731
+    conds = events.make_conditions(vf, steady_tol, pole_gap, spacing_ratio)
+    controller = diffrax.ConstantStepSize() if solver == "euler" else diffrax.PIDController(rtol=rtol, atol=atol)
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(vf), _solver(solver), t0, t1, dt if solver == "euler" else dt0, state,
+        saveat=diffrax.SaveAt(t1=True), stepsize_controller=controller, event=diffrax.Event(conds),
+        max_steps=max_steps, throw=False,
     )
-    traj = jax.block_until_ready(traj)
-    wall = time.perf_counter() - t0
-    valid = np.isfinite(np.asarray(traj.ts))
-    states = jax.tree.map(lambda a: jnp.asarray(a)[valid], traj.states)
-    times = np.asarray(traj.ts)[valid]
-    snaps = eqx.filter_jit(snapshots)(model, states)
-    from .io.netcdf import to_dataset
+    final = jax.tree.map(lambda a: a[-1], sol.ys)
+    return Segment(
+        state=final,
+        t=sol.ts[-1],
+        event_mask=jnp.stack([jnp.asarray(m) for m in sol.event_mask]),
+        max_steps_reached=sol.result == diffrax.RESULTS.max_steps_reached,
+        failed=(sol.result != diffrax.RESULTS.successful) & (sol.result != diffrax.RESULTS.event_occurred),
+        num_steps=sol.stats["num_steps"],
+    )
 
-    attrs = {
-        "capjax_version": __version__,
-        "scene": scene.as_dict(),
-        "status": traj.status(),
-        "diagnosis": traj.diagnosis(),
-        "num_steps": int(traj.num_steps),
-        "num_vector_field_evaluations": int(traj.num_evaluations),
-        "wall_time_s": wall,
-        "error_estimate_spectral_tail": float(np.asarray(snaps.spectral_tail)[-1]),
-        "t_final": float(traj.t_final),
-    }
-    return traj, to_dataset(times, snaps, attrs)
+
+_integrate_segment = eqx.filter_jit(integrate_segment)
+_snapshot = eqx.filter_jit(snapshot)
+
+
+def segment_status(seg: Segment) -> str | None:
+    """The stopping reason of a segment, or None if it reached its end time normally."""
+    mask = np.asarray(seg.event_mask)
+    if mask.any():
+        return events.REASONS[int(np.argmax(mask))]
+    if bool(seg.max_steps_reached):
+        return "max_steps"
+    if bool(seg.failed):
+        return "solver_failure"
+    return None
+
+
+def first_step(rec: "_Record", t0: float, t1: float) -> float:
+    """The step a segment tries first: the previous segment's mean step, computed from the
+    record (times and `segment_steps`), so that a resumed run finds the same value; the first
+    segment starts at 1e-3 of its length and the controller grows it."""
+    if len(rec.times) >= 2 and rec.cols["segment_steps"][-1] > 0:
+        return min(t1 - t0, (rec.times[-1] - rec.times[-2]) / float(rec.cols["segment_steps"][-1]))
+    return 1e-3 * (t1 - t0)
+
+
+def boundaries(scene: Scene) -> np.ndarray:
+    """Segment ends: the save times, then t_end if it is not one of them."""
+    ts = scene.save_times()
+    if ts.size == 0 or not math.isclose(ts[-1], scene.t_end, rel_tol=1e-12, abs_tol=1e-12):
+        ts = np.append(ts, scene.t_end)
+    return ts
+
+
+class CompileCounter:
+    """Counts XLA compilations (and their seconds) while active, via jax.monitoring."""
+
+    EVENT = "/jax/core/compile/backend_compile_duration"
+
+    def __init__(self):
+        self.count = 0
+        self.seconds = 0.0
+
+    def _listen(self, event, duration, **kw):
+        if event == self.EVENT:
+            self.count += 1
+            self.seconds += duration
+
+    def __enter__(self):
+        jax.monitoring.register_event_duration_secs_listener(self._listen)
+        return self
+
+    def __exit__(self, *exc):
+        jax.monitoring.unregister_event_duration_listener(self._listen)
+        return False
+
+
+class _Record:
+    """The result so far, as per-time columns; becomes the dataset on every write."""
+
+    def __init__(self, times=None, cols=None):
+        self.times = [] if times is None else list(times)
+        self.cols = {} if cols is None else {k: list(v) for k, v in cols.items()}
+
+    def append(self, t: float, snap, state, **extra):
+        row = netcdf.snapshot_columns(snap)
+        row.update(netcdf.state_columns(state, have=row))
+        row.update({k: np.asarray(v) for k, v in extra.items()})
+        if self.cols and set(row) != set(self.cols):
+            raise ValueError(f"the result file's variables {sorted(self.cols)} differ from this run's {sorted(row)}")
+        self.times.append(float(t))
+        for k, v in row.items():
+            self.cols.setdefault(k, []).append(v)
+
+    def column(self, name):
+        return np.asarray(self.cols[name])
+
+    def dataset(self, attrs, scales):
+        return netcdf.from_columns(np.asarray(self.times), {k: np.stack(v) for k, v in self.cols.items()}, attrs, scales)
+
+
+@dataclasses.dataclass
+class RunResult:
+    status: str
+    diagnosis: str
+    dataset: object  # xarray.Dataset
+    path: Path | None
+    state_final: State
+    t_final: float
+    segments: int  # segments integrated in this session
+    compiles: int  # XLA compilations during the integration loop (this session)
+    compiles_after_first_segment: int
+    wall_time_s: float
+    compile_time_s: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.status in SUCCESS
+
+    @property
+    def trajectory(self) -> Trajectory:
+        """The saved snapshots as a `Trajectory` (ts, states, final state, stopping reason)."""
+        ds = self.dataset
+        states = State(r=jnp.asarray(ds["r"].values), y=jnp.asarray(ds["y"].values))
+        mask = np.array([self.status == r for r in events.REASONS])
+        result = {"max_steps": diffrax.RESULTS.max_steps_reached}.get(self.status, diffrax.RESULTS.successful)
+        if self.status == "solver_failure":
+            result = diffrax.RESULTS.nonlinear_divergence
+        steps = int(ds.attrs["num_steps"])
+        return Trajectory(ts=jnp.asarray(ds["time"].values), states=states, t_final=jnp.asarray(self.t_final),
+                          state_final=self.state_final, event_mask=jnp.asarray(mask), result=result,
+                          num_steps=jnp.asarray(steps), num_evaluations=jnp.asarray(int(ds.attrs["num_vector_field_evaluations"])))
+
+
+def output_path(scene: Scene, out) -> Path:
+    return Path(out) / f"{scene.name}.nc"
+
+
+def check_resumable(scene: Scene, ds) -> tuple[State, float, str]:
+    """Validate that `ds` (a capjax result) can be continued with `scene`; return (state, t, status)."""
+    stored = Scene.from_resolved(netcdf.scene_of(ds))
+    diff = scene.differences(stored, ignore=RESUMABLE_CHANGES)
+    if diff:
+        raise ValueError(f"--resume: the scene differs from the one in the result file in {', '.join(diff)} "
+                         f"(only {', '.join(RESUMABLE_CHANGES)} may change); run without --resume to start afresh")
+    status = str(ds.attrs.get("status", RUNNING))
+    state = netcdf.read_state(ds, State)
+    if not (np.all(np.isfinite(state.r)) and np.all(np.isfinite(state.y))):
+        raise ValueError("--resume: the last stored state is not finite")
+    return state, float(ds["time"].values[-1]), status
+
+
+def run_scene(
+    scene: Scene,
+    out: str | Path | None = None,
+    *,
+    progress: bool = False,
+    resume: bool = False,
+    on_segment: Callable[[int, float], None] | None = None,
+    write_every_s: float = 0.0,
+    io_fraction: float = 0.1,
+) -> RunResult:
+    """Integrate `scene` segment by segment, writing `out/NAME.nc` as it goes.
+
+    The file is rewritten after a segment once `write_every_s` seconds and
+    `1/io_fraction` times the last write's duration have passed since the last
+    write (a write costs ~0.2 s, mostly HDF5 metadata, whatever the size): the
+    output stays below ~`io_fraction` of the wall time, and a hard kill loses at
+    most that much work. It is always written at the start, at the end, on a
+    failure and on an exception; `io_fraction=math.inf` writes after every segment.
+
+    `resume=True` continues from the last state in `out/NAME.nc`. `on_segment(k, t)` is
+    called after segment k (1-based) is recorded: a progress hook, and the tests' way to
+    interrupt a run. An exception (or Ctrl-C) marks the file `interrupted` and re-raises."""
+    path = None if out is None else output_path(scene, out)
+    times = boundaries(scene)
+    model = scene.build()
+    prev_wall, prev_steps, prev_evals, prev_segments = 0.0, 0, 0, 0
+    t_start = 0.0
+    if resume:
+        if path is None:
+            raise ValueError("--resume needs the output folder of the run to continue")
+        old = netcdf.load(path)
+        state, t_start, old_status = check_resumable(scene, old)
+        prev_wall = float(old.attrs.get("wall_time_s", 0.0))
+        prev_steps = int(old.attrs.get("num_steps", 0))
+        prev_evals = int(old.attrs.get("num_vector_field_evaluations", 0))
+        prev_segments = int(old.attrs.get("segments", 0))
+        rec = _Record(*netcdf.columns(old))
+        finished = old_status not in (RUNNING, INTERRUPTED, "end_time", "max_steps")
+        if finished or t_start >= scene.t_end * (1 - 1e-12) or (old_status == "max_steps" and prev_steps >= scene.max_steps):
+            return RunResult(old_status, DIAGNOSIS.get(old_status, str(old.attrs.get("diagnosis", ""))), old, path,
+                             state, t_start, 0, 0, 0, prev_wall)
+        todo = times[times > t_start * (1 + 1e-12) + 1e-12]
+    else:
+        state = model.initial_state()
+        rec = None
+        todo = times
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    scales = None if scene.physical is None else dict(scene.physical.scales)
+    opts = dict(solver=scene.solver, rtol=scene.rtol, atol=scene.atol, dt=scene.dt, max_steps=scene.max_steps,
+                steady_tol=scene.steady_tol)
+    stages = _STAGES[scene.solver]
+
+    status, steps, evals, k = RUNNING, prev_steps, prev_evals, 0
+    wall0 = time.perf_counter()
+    wall = lambda: prev_wall + time.perf_counter() - wall0  # noqa: E731
+    t_now = t_start
+    last_write, write_cost = -math.inf, 0.0
+    bar = _progress_bar(scene, t_start) if progress else None
+    first_seg_compiles = 0
+
+    def attrs():
+        tail = rec.column("spectral_tail")[-1] if rec.times else float("nan")
+        return {
+            "capjax_version": __version__,
+            "scene": scene.to_json(),
+            "status": status,
+            "diagnosis": DIAGNOSIS[status],
+            "t_final": t_now,
+            "num_steps": steps,
+            "num_vector_field_evaluations": evals,
+            "evaluations_note": f"nominal: ({stages} stages + 1 steady-state check) per step, +2 per segment "
+                                "(first stage and event check at the segment start)",
+            "segments": prev_segments + k,
+            "compiles": cc.count,
+            "compile_time_s": cc.seconds,
+            "compiles_note": "XLA compilations during this session's integration loop: the snapshot and the "
+                             "segment function (plus two scalar ops diffrax evaluates while tracing) when "
+                             "nothing was cached, none after the first segment",
+            "wall_time_s": wall(),
+            "error_estimate_spectral_tail": float(tail),
+            "rtol": scene.rtol,
+            "atol": scene.atol,
+            "output_design": "rewritten atomically (temporary file + rename) after segments, keeping output "
+                             f"below {io_fraction:.0%} of the wall time; resume with `capjax run SCENE --out DIR --resume`",
+        }
+
+    def flush(force=False):
+        nonlocal last_write, write_cost
+        since = time.perf_counter() - last_write
+        if path is None or (not force and since < max(write_every_s, write_cost / io_fraction)):
+            return
+        t = time.perf_counter()
+        netcdf.write(rec.dataset(attrs(), scales), path)
+        last_write = time.perf_counter()
+        write_cost = last_write - t
+
+    cc = CompileCounter()
+    with cc:
+        try:
+            if rec is None:
+                snap0 = _snapshot(model, state)
+                rec = _Record()
+                rec.append(0.0, _host(snap0), _host(state), segment_steps=0, wall_time=wall())
+                flush(force=True)
+            for t1 in todo:
+                dt0 = first_step(rec, t_now, t1)
+                seg = jax.block_until_ready(_integrate_segment(model, state, _scalar(t_now), _scalar(t1), _scalar(dt0), **opts))
+                k += 1
+                n = int(seg.num_steps)
+                steps += n
+                evals += n * (stages + 1) + 2
+                reason = segment_status(seg)
+                if reason is None and steps >= scene.max_steps and t1 < times[-1]:
+                    reason = "max_steps"
+                new = _host(seg.state)
+                t_seg = float(seg.t) if np.isfinite(float(seg.t)) else t_now
+                if np.all(np.isfinite(new.r)) and np.all(np.isfinite(new.y)) and t_seg > t_now:
+                    state, t_now = new, t_seg
+                    rec.append(t_now, _host(_snapshot(model, state)), state, segment_steps=n, wall_time=wall())
+                if k == 1:
+                    first_seg_compiles = cc.count
+                if bar is not None:
+                    bar.update(t_now - bar.n)
+                    bar.set_postfix_str(f"D={rec.column('deformation')[-1]:.4f} steps={steps}")
+                if reason is not None:
+                    status = reason
+                    break
+                flush()
+                if on_segment is not None:
+                    on_segment(k, t_now)
+            else:
+                status = "end_time"
+        except BaseException:
+            status = INTERRUPTED
+            raise
+        finally:
+            if bar is not None:
+                bar.close()
+            if rec is not None and rec.times:
+                flush(force=True)
+    ds = rec.dataset(attrs(), scales)
+    return RunResult(status, DIAGNOSIS[status], ds, path, state, t_now, k, cc.count,
+                     cc.count - first_seg_compiles if k else 0, wall(), cc.seconds)
+
+
+def _scalar(t) -> np.ndarray:
+    """A 0-d float64 array: traced by filter_jit (a Python float would be static and recompile)."""
+    return np.asarray(t, dtype=np.float64)
+
+
+def _host(tree):
+    return jax.tree.map(np.asarray, tree)
+
+
+def _progress_bar(scene: Scene, t_start: float):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=scene.t_end, initial=t_start, unit="t_H", desc=scene.name, file=sys.stderr,
+                bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.4g}/{total:.4g} [{elapsed}<{remaining}{postfix}]")
+

@@ -23,10 +23,11 @@ import capjax
 from capjax.integrate.solve import simulate
 
 
-def _steady_d(law, ca, lam=1.0, n=16, t1=2000.0):
+def _steady_d(law, ca, lam=1.0, n=16, t1=2000.0, solver="tsit5"):
     r, y = capjax.sphere(n)
     model = capjax.CapsuleModel.create(r, y, law, capjax.Extensional(ca), viscosity_ratio=lam)
-    traj = eqx.filter_jit(simulate)(model, t1, None, steady_tol=1e-4 * ca, rtol=1e-8, atol=1e-10, max_steps=50000)
+    traj = eqx.filter_jit(simulate)(model, t1, None, solver=solver, steady_tol=1e-4 * ca, rtol=1e-8, atol=1e-10,
+                                    max_steps=50000)
     assert traj.status() == "steady_state", traj.diagnosis()
     return float(capjax.deformation(traj.state_final.r, traj.state_final.y))
 
@@ -44,19 +45,14 @@ def test_drop_taylor(lam):
     assert abs(got / expected - 1) < 1e-2, (got, expected)
 
 
-@pytest.mark.parametrize(
-    "C",
-    [
-        1.0,
-        pytest.param(10.0, marks=pytest.mark.xfail(
-            reason="open: at C = 10 the run does not meet |dx/dt| < 1e-4 Ca within t = 2000 (slow area mode "
-            "or a residual tangential drift of the nodes); see the issue's closing note", strict=False)),
-    ],
-)
-def test_skalak_capsule(C):
+# C = 10 is stiff (area modulus 5.5 E_s): explicit Tsit5 then runs at its stability
+# limit, where the step-size controller leaves velocity noise of about atol * (stiff rate)
+# ~ 1e-7 > the steady tolerance 2e-8, so it never stops. Implicit Kvaerno5 is steady in ~25 steps.
+@pytest.mark.parametrize("C, solver", [(1.0, "tsit5"), (10.0, "kvaerno5")])
+def test_skalak_capsule(C, solver):
     nu = C / (1 + C)
     expected = 7.5 * (2 + nu)
-    got = _slope(capjax.Skalak.from_young(1.0, C), 2e-4)
+    got = _slope(capjax.Skalak.from_young(1.0, C), 2e-4, solver=solver)
     assert abs(got / expected - 1) < 1e-2, (got, expected)
 
 

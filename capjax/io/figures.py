@@ -1,4 +1,11 @@
-"""Figures like the paper's: shapes mirrored about the axis, tensions along the arc length."""
+"""Figures like the paper's, from a result dataset (matplotlib, Agg backend).
+
+- `shape_figure`: meridians at chosen times mirrored about the axis (the paper's
+  line styles: solid black, dashed red, dash-dotted green, ... for later times);
+- `summary_figure`: shapes, D and area change against time, the tensions T_s,
+  T_phi, T_m along the arc length at chosen times, and the pressure inside and
+  outside along the arc length where the dataset has it.
+"""
 
 from __future__ import annotations
 
@@ -8,42 +15,108 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+# the paper's sequence for t = 0, then later times, then the steady state
+PAPER_STYLES = [("-", "k"), ("--", "r"), ("-.", "forestgreen"), ((0, (4, 1.5, 1, 1.5, 1, 1.5)), "m"),
+                ((0, (6, 2, 1, 2)), "b"), (":", "C1"), ("-", "C5"), ("--", "C9")]
+
+
+def time_indices(ds, times=None, k: int = 5, skip_rest: bool = False) -> list[int]:
+    """Indices of the snapshots nearest to `times`, or `k` spread over the record (first and last included)."""
+    t = ds["time"].values
+    if times is not None and len(times):
+        return sorted({int(np.argmin(np.abs(t - float(x)))) for x in times})
+    lo = 1 if skip_rest and t.size > 1 else 0
+    return sorted({int(i) for i in np.linspace(lo, t.size - 1, min(k, t.size - lo)).round()})
+
+
+def _label(ds, i) -> str:
+    t = float(ds["time"].values[i])
+    last = i == ds.sizes["time"] - 1 and ds.attrs.get("status") == "steady_state"
+    return f"t = {t:.3g}" + (" (steady)" if last else "")
+
+
+def plot_shapes(ax, ds, idx) -> None:
+    for j, i in enumerate(idx):
+        ls, c = PAPER_STYLES[j % len(PAPER_STYLES)]
+        r, y = ds["r"].values[i], ds["y"].values[i]
+        ax.plot(y, r, linestyle=ls, color=c, label=_label(ds, i))
+        ax.plot(y, -r, linestyle=ls, color=c)
+    ax.axhline(0.0, color="0.8", lw=0.6, zorder=0)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("y / a  (axis of symmetry)")
+    ax.set_ylabel("r / a")
+    ax.legend(fontsize=7, loc="best")
+    ax.set_title("shapes")
+
+
+def plot_tensions(ax, ds, i) -> None:
+    s = ds["arc_length"].values[i]
+    ax.plot(s, ds["tension_s"].values[i], "--r", label="$T_s$")
+    ax.plot(s, ds["tension_phi"].values[i], "-.b", label=r"$T_\phi$")
+    ax.plot(s, ds["tension_mean"].values[i], "-k", label="$T_m$")
+    ax.axhline(0.0, color="0.8", lw=0.6, zorder=0)
+    ax.set_xlabel("arc length s / a")
+    ax.set_ylabel("tension / $E_s$")
+    ax.set_title(f"tensions, {_label(ds, i)}", fontsize=9)
+    ax.legend(fontsize=7)
+
+
+def plot_pressure(ax, ds, i) -> None:
+    s = ds["arc_length"].values[i]
+    ax.plot(s, ds["pressure_in"].values[i], "-k", label="$p_{in}$")
+    ax.plot(s, ds["pressure_out"].values[i], "--r", label="$p_{out}$")
+    ax.set_xlabel("arc length s / a")
+    ax.set_ylabel("pressure / ($E_s$/a)")
+    ax.set_title(f"pressure, {_label(ds, i)}", fontsize=9)
+    ax.legend(fontsize=7)
+
+
+def plot_history(ax, ds) -> None:
+    t = ds["time"].values
+    ax.plot(t, ds["deformation"].values, "-k", label="D")
+    ax.set_xlabel(r"t / $t_H$")
+    ax.set_ylabel("D")
+    ax2 = ax.twinx()
+    ax2.plot(t, ds["area_change_percent"].values, "--", color="C1", label="area change")
+    ax2.set_ylabel("area change (%)", color="C1")
+    ax.set_title(f"deformation ({ds.attrs.get('status', '')})", fontsize=9)
+    lines = ax.get_lines() + ax2.get_lines()
+    ax.legend(lines, [ln.get_label() for ln in lines], fontsize=7, loc="best")
+
+
+def shape_figure(ds, path, times=None, title: str = "") -> None:
+    """The shapes at `times` (default: five spread over the run), mirrored about the axis."""
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    plot_shapes(ax, ds, time_indices(ds, times))
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def summary_figure(ds, path, times=None, title: str = "") -> None:
+    """Shapes and D(t) on top; tensions (and pressures, if present) along the arc length at up to
+    three of `times` (default: spread over the run, the rest shape left out) below."""
+    idx = time_indices(ds, times, k=3, skip_rest=True)[:3] if times is None else time_indices(ds, times)[:4]
+    has_p = "pressure_in" in ds and "pressure_out" in ds
+    rows = 3 if has_p else 2
+    cols = max(2, len(idx))
+    fig = plt.figure(figsize=(4.2 * cols, 3.6 * rows))
+    grid = fig.add_gridspec(rows, cols)
+    plot_shapes(fig.add_subplot(grid[0, : cols // 2 + (cols % 2)]), ds, time_indices(ds, times))
+    plot_history(fig.add_subplot(grid[0, cols // 2 + (cols % 2):]), ds)
+    for j, i in enumerate(idx):
+        plot_tensions(fig.add_subplot(grid[1, j]), ds, i)
+        if has_p:
+            plot_pressure(fig.add_subplot(grid[2, j]), ds, i)
+    if title:
+        fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
 
 def plot_result(ds, path, title: str = "") -> None:
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2))
-    ax = axes[0]
-    k = ds.sizes["time"]
-    idx = np.unique(np.linspace(0, k - 1, min(k, 6)).astype(int))
-    cmap = plt.get_cmap("viridis")
-    for j, i in enumerate(idx):
-        r = ds["r"].values[i]
-        y = ds["y"].values[i]
-        c = cmap(j / max(1, len(idx) - 1))
-        ax.plot(y, r, color=c, label=f"t = {ds['time'].values[i]:.3g}")
-        ax.plot(y, -r, color=c)
-    ax.set_aspect("equal")
-    ax.set_xlabel("y (axis)")
-    ax.set_ylabel("r")
-    ax.legend(fontsize=7)
-    ax.set_title("shapes")
-    ax = axes[1]
-    last = k - 1
-    s = ds["arc_length"].values[last]
-    ax.plot(s, ds["tension_s"].values[last], "--r", label="$T_s$")
-    ax.plot(s, ds["tension_phi"].values[last], "-.b", label=r"$T_\phi$")
-    ax.plot(s, ds["tension_mean"].values[last], "-k", label="$T_m$")
-    ax.set_xlabel("arc length s")
-    ax.set_title(f"tensions at t = {ds['time'].values[last]:.3g}")
-    ax.legend()
-    ax = axes[2]
-    ax.plot(ds["time"], ds["deformation"], "-k", label="D")
-    ax2 = ax.twinx()
-    ax2.plot(ds["time"], ds["area_change_percent"], "--", color="C1", label="area change %")
-    ax.set_xlabel("t")
-    ax.set_ylabel("D")
-    ax2.set_ylabel("area change (%)")
-    ax.set_title("deformation")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    """Former name of `summary_figure`."""
+    summary_figure(ds, path, title=title)

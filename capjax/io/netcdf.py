@@ -1,35 +1,190 @@
-"""Results as an xarray Dataset (dims `time`, `node`) written to NetCDF with h5netcdf."""
+r"""Results as an xarray Dataset (dims `time`, `node`), written to NetCDF-4 with h5netcdf.
+
+The writer is generic: every field of a `Snapshot` (or any per-time column)
+becomes a variable by its shape, `(time,)` or `(time, node)` (other trailing
+shapes get dims of their own), with `long_name` and scale attributes from
+`VARIABLES` (a field missing there is still written, with its name as
+`long_name`). State fields that the snapshot does not carry (e.g. a membrane
+charge) are written as `state_<name>`, so that `read_state` can resume a run.
+
+All values are nondimensional: `units = "1"`, and `scaled_by` names the scale
+(lengths in $a$, tensions in $E_s$, time in $t_H=\mu a/E_s$). Where the scene gave
+physical units, `si_units` and `si_factor` convert (value × si_factor = SI value).
+
+`write` is atomic: it writes a temporary file next to the target and renames it
+over the target, so a reader (or a crash) only ever sees a complete file.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import os
+from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
-from ..diagnostics import Snapshot
+# name -> (long_name, scale); scale is a key of _SCALES
+VARIABLES: dict[str, tuple[str, str]] = {
+    "time": ("time", "t_H"),
+    "r": ("radial coordinate of the material nodes", "a"),
+    "y": ("axial coordinate of the material nodes (the axis of symmetry)", "a"),
+    "arc_length": ("arc length from the north pole", "a"),
+    "tension_s": ("meridional tension T_s", "E_s"),
+    "tension_phi": ("azimuthal tension T_phi", "E_s"),
+    "tension_mean": ("mean tension T_m = (T_s + T_phi) / 2", "E_s"),
+    "pressure_in": ("pressure inside the capsule at the membrane", "E_s/a"),
+    "pressure_out": ("pressure outside the capsule at the membrane", "E_s/a"),
+    "area": ("membrane area", "a^2"),
+    "volume": ("enclosed volume", "a^3"),
+    "area_change_percent": ("area change relative to the rest shape", "percent"),
+    "volume_drift": ("relative volume change V/V0 - 1 (a quadrature-error indicator at lambda = 1)", "1"),
+    "deformation": ("Taylor deformation D = (L - B) / (L + B)", "1"),
+    "max_tension": ("largest principal tension over the membrane", "E_s"),
+    "speed": ("largest node speed", "a/t_H"),
+    "spectral_tail": ("relative size of the top quarter of the shape spectrum (discretisation error estimate)", "1"),
+    "segment_steps": ("solver steps taken in the segment that ended at this time", "count"),
+    "wall_time": ("wall-clock time since the run started (summed over resumed sessions)", "s"),
+}
 
-_NODE = ("r", "y", "arc_length", "tension_s", "tension_phi", "tension_mean")
-_SCALAR = ("area", "volume", "area_change_percent", "volume_drift", "deformation", "max_tension", "speed", "spectral_tail")
+# scale -> (description, SI unit, factor from the physical scales a [m], E_s [N/m], t_H [s])
+_SCALES = {
+    "1": ("dimensionless", None, None),
+    "percent": ("percent", None, None),
+    "count": ("count", None, None),
+    "s": ("seconds of wall-clock time", None, None),
+    "a": ("a (equivalent-sphere radius)", "m", lambda s: s["a"]),
+    "a^2": ("a^2", "m^2", lambda s: s["a"] ** 2),
+    "a^3": ("a^3", "m^3", lambda s: s["a"] ** 3),
+    "E_s": ("E_s (membrane surface Young modulus)", "N/m", lambda s: s["E_s"]),
+    "E_s/a": ("E_s / a", "Pa", lambda s: s["E_s"] / s["a"]),
+    "t_H": ("t_H = mu a / E_s", "s", lambda s: s["t_H"]),
+    "a/t_H": ("a / t_H = E_s / mu", "m/s", lambda s: s["a"] / s["t_H"]),
+}
 
 
-def to_dataset(times, snaps: Snapshot, attrs: dict) -> xr.Dataset:
-    keep = np.isfinite(np.asarray(times))
-    t = np.asarray(times)[keep]
+def var_attrs(name: str, scales: dict | None = None) -> dict:
+    long_name, scale = VARIABLES.get(name, (name.replace("_", " "), "1"))
+    desc, si_unit, fn = _SCALES[scale]
+    if scale == "percent":
+        attrs = {"long_name": long_name, "units": "percent"}
+    elif scale in ("count", "s"):
+        attrs = {"long_name": long_name, "units": "1" if scale == "count" else "s"}
+    else:
+        attrs = {"long_name": long_name, "units": "1", "scaled_by": desc}
+    if fn is not None and scales:
+        try:
+            attrs.update(si_units=si_unit, si_factor=float(fn(scales)))
+        except KeyError:
+            pass
+    return attrs
+
+
+def snapshot_columns(snaps) -> dict[str, np.ndarray]:
+    """Every field of a (time-stacked) Snapshot, or any dataclass/eqx.Module of arrays, as numpy."""
+    return {f.name: np.asarray(getattr(snaps, f.name)) for f in dataclasses.fields(snaps)}
+
+
+def state_columns(states, have=()) -> dict[str, np.ndarray]:
+    """State fields the snapshot does not already carry, as `state_<name>`."""
+    return {f"state_{f.name}": np.asarray(getattr(states, f.name))
+            for f in dataclasses.fields(states) if f.name not in have}
+
+
+def _json_safe(v):
+    if isinstance(v, (dict, list, tuple)):
+        return json.dumps(v)
+    if v is None:
+        return ""
+    if isinstance(v, (bool, np.bool_)):
+        return int(v)
+    return v
+
+
+def from_columns(times, columns: dict[str, np.ndarray], attrs: dict, scales: dict | None = None) -> xr.Dataset:
+    """Dataset from per-time columns: dims by shape, attributes from `VARIABLES`."""
+    t = np.asarray(times, dtype=np.float64)
+    n1 = np.asarray(columns["r"]).shape[1] if "r" in columns else None
     data = {}
-    for k in _NODE:
-        data[k] = (("time", "node"), np.asarray(getattr(snaps, k))[keep])
-    for k in _SCALAR:
-        data[k] = (("time",), np.asarray(getattr(snaps, k))[keep])
-    n1 = data["r"][1].shape[1]
-    ds = xr.Dataset(data, coords={"time": t, "theta": ("node", np.pi * np.arange(n1) / (n1 - 1))})
-    ds.attrs.update({k: (json.dumps(v) if isinstance(v, (dict, list)) else v) for k, v in attrs.items()})
-    ds["tension_s"].attrs["long_name"] = "meridional tension T_s / E_s"
-    ds["tension_phi"].attrs["long_name"] = "azimuthal tension T_phi / E_s"
-    ds["deformation"].attrs["long_name"] = "Taylor deformation (L-B)/(L+B)"
-    ds["spectral_tail"].attrs["long_name"] = "relative size of the top quarter of the shape spectrum (discretisation error estimate)"
+    for name, a in columns.items():
+        a = np.asarray(a)
+        if a.shape[:1] != t.shape:
+            raise ValueError(f"column {name!r}: leading dimension {a.shape[:1]} is not time {t.shape}")
+        if a.ndim == 1:
+            dims = ("time",)
+        elif a.ndim == 2 and a.shape[1] == n1:
+            dims = ("time", "node")
+        else:
+            dims = ("time",) + tuple(f"{name}_dim{i}" for i in range(1, a.ndim))
+        data[name] = (dims, a, var_attrs(name, scales))
+    coords = {"time": ("time", t, var_attrs("time", scales))}
+    if n1 is not None:
+        coords["theta"] = ("node", np.pi * np.arange(n1) / (n1 - 1),
+                           {"long_name": "material coordinate theta = pi j / N of the nodes", "units": "rad"})
+    ds = xr.Dataset(data, coords=coords)
+    ds.attrs.update({k: _json_safe(v) for k, v in attrs.items()})
+    ds.encoding["unlimited_dims"] = {"time"}
     return ds
 
 
+def to_dataset(times, snaps, attrs: dict, *, states=None, extra: dict | None = None, scales: dict | None = None) -> xr.Dataset:
+    """Dataset from time-stacked snapshots (every field, generically), optional states and extra columns.
+    Non-finite times (padding) are dropped."""
+    keep = np.isfinite(np.asarray(times))
+    cols = snapshot_columns(snaps)
+    if states is not None:
+        cols.update(state_columns(states, have=cols))
+    cols.update(extra or {})
+    return from_columns(np.asarray(times)[keep], {k: np.asarray(v)[keep] for k, v in cols.items()}, attrs, scales)
+
+
+def columns(ds: xr.Dataset) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Inverse of `from_columns`: (times, {name: array}) of every time-dependent variable."""
+    return ds["time"].values, {k: v.values for k, v in ds.data_vars.items() if v.dims[:1] == ("time",)}
+
+
+def read_state(ds: xr.Dataset, state_cls, index: int = -1):
+    """The state at time `index` (default: the last), from `name` or `state_<name>` variables."""
+    kw = {}
+    for f in dataclasses.fields(state_cls):
+        for name in (f.name, f"state_{f.name}"):
+            if name in ds:
+                kw[f.name] = np.asarray(ds[name].values[index], dtype=np.float64)
+                break
+        else:
+            raise ValueError(f"the result file has no variable {f.name!r} (or state_{f.name}) to resume from")
+    return state_cls(**kw)
+
+
 def write(ds: xr.Dataset, path) -> None:
-    ds.to_netcdf(path, engine="h5netcdf")
+    """Write atomically: a temporary file in the same folder, fsync, then rename over `path`."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        ds.to_netcdf(tmp, engine="h5netcdf", unlimited_dims=["time"])
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def load(path) -> xr.Dataset:
+    """Open a result file, load it into memory and close it (so it can be rewritten)."""
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"{path}: no such result file")
+    try:
+        with xr.open_dataset(path, engine="h5netcdf") as ds:
+            return ds.load()
+    except OSError as e:
+        raise ValueError(f"{path}: cannot read it as NetCDF ({e})") from None
+
+
+def scene_of(ds: xr.Dataset) -> dict:
+    """The resolved scene stored in a result file's `scene` attribute."""
+    if "scene" not in ds.attrs:
+        raise ValueError("the result file carries no `scene` attribute (not written by capjax?)")
+    return json.loads(ds.attrs["scene"])

@@ -1,0 +1,171 @@
+"""Incremental NetCDF output, resume, the generic dataset writer, atomic writes.
+
+The runs use one small scene (a drop at N = 16 in biaxial compression, which
+stays smooth until its poles meet near t = 3.2), so that every run in this file
+and in test_cli.py shares one compiled segment function (about 20 s to compile
+on two cores; each run after it takes about a second).
+"""
+
+import dataclasses
+import json
+import math
+
+import equinox as eqx
+import numpy as np
+import pytest
+import xarray as xr
+from jaxtyping import Array
+
+import capjax
+from capjax import run as run_mod
+from capjax.diagnostics import Snapshot
+from capjax.io import netcdf
+from capjax.scene import Scene
+
+DROP = {"scene": {"name": "drop"}, "shape": {"kind": "evans_fung", "n": 16},
+        "membrane": {"law": "drop", "tension": 0.2}, "flow": {"Ca_f": -0.5},
+        "run": {"t_end": 2.0, "save_every": 0.5}}
+
+
+class Stop(Exception):
+    pass
+
+
+def _stop_after(k):
+    def hook(segment, t):
+        if segment == k:
+            raise Stop
+
+    return hook
+
+
+@pytest.fixture(scope="module")
+def full(tmp_path_factory):
+    """An uninterrupted run, with its result file."""
+    out = tmp_path_factory.mktemp("full")
+    return run_mod.run_scene(Scene.from_dict(DROP), out)
+
+
+def test_run_writes_a_file_plain_xarray_opens_with_the_resolved_scene(full):
+    assert full.status == "end_time" and full.ok
+    with xr.open_dataset(full.path) as ds:  # plain xarray, default engine
+        np.testing.assert_allclose(ds["time"].values, [0.0, 0.5, 1.0, 1.5, 2.0])
+        for f in dataclasses.fields(Snapshot):  # every Snapshot field, whatever it is now
+            assert f.name in ds, f.name
+        assert ds["r"].dims == ("time", "node") and ds["deformation"].dims == ("time",)
+        assert ds["tension_s"].attrs["long_name"] == "meridional tension T_s"
+        assert ds["segment_steps"].values[1:].min() >= 1
+        attrs = dict(ds.attrs)
+    scene = Scene.from_resolved(attrs["scene"])
+    assert scene == Scene.from_dict(DROP)
+    assert json.loads(attrs["scene"])["nondimensional"]["Ca_f"] == -0.5
+    assert attrs["capjax_version"] == capjax.__version__
+    assert attrs["status"] == "end_time" and "end time" in attrs["diagnosis"]
+    assert attrs["num_steps"] > 0 and attrs["num_vector_field_evaluations"] > 7 * attrs["num_steps"]
+    assert attrs["segments"] == 4 and attrs["wall_time_s"] > 0
+    assert 0 < attrs["error_estimate_spectral_tail"] < 1  # N = 16 under-resolves the flattened drop: ~0.2
+    # the drop flattens: D < 0 and growing in size
+    d = full.dataset["deformation"].values
+    assert np.all(np.diff(d[:3]) < 0)
+
+
+def test_the_segment_function_compiles_once(full, tmp_path):
+    assert full.segments == 4
+    assert full.compiles_after_first_segment == 0
+    again = run_mod.run_scene(dataclasses.replace(Scene.from_dict(DROP), t_end=2.5, save_every=0.25), tmp_path)
+    assert again.segments == 10 and again.compiles == 0 and again.dataset.attrs["compiles"] == 0
+
+
+def test_interrupted_run_resumed_gives_the_same_final_state(full, tmp_path):
+    scene = Scene.from_dict(DROP)
+    with pytest.raises(Stop):
+        run_mod.run_scene(scene, tmp_path, on_segment=_stop_after(2))
+    with xr.open_dataset(tmp_path / "drop.nc") as ds:  # everything computed so far is on disk
+        assert ds.attrs["status"] == "interrupted" and "--resume" in ds.attrs["diagnosis"]
+        np.testing.assert_allclose(ds["time"].values, [0.0, 0.5, 1.0])
+    res = run_mod.run_scene(scene, tmp_path, resume=True)
+    assert res.status == "end_time" and res.segments == 2
+    a, b = full.dataset, res.dataset
+    np.testing.assert_array_equal(a["time"].values, b["time"].values)
+    # Each segment is a pure function of (state, t0, t1) and the state is stored in float64,
+    # so the resumed run takes exactly the steps of the uninterrupted one: we expect bitwise
+    # equality (measured: 0.0) and allow only for round-off.
+    for v in ("r", "y", "deformation", "tension_s"):
+        np.testing.assert_allclose(b[v].values, a[v].values, rtol=0, atol=1e-13)
+    assert b.attrs["num_steps"] == a.attrs["num_steps"] and b.attrs["segments"] == 4
+
+
+def test_the_file_on_disk_grows_as_the_run_goes(tmp_path):
+    seen = []
+
+    def look(segment, t):  # the file between segments, as another process would see it
+        with xr.open_dataset(tmp_path / "drop.nc") as ds:
+            seen.append((ds.attrs["status"], ds.sizes["time"], float(ds["time"].values[-1])))
+
+    run_mod.run_scene(Scene.from_dict(DROP), tmp_path, on_segment=look, io_fraction=math.inf)
+    assert seen == [("running", 2, 0.5), ("running", 3, 1.0), ("running", 4, 1.5), ("running", 5, 2.0)]
+
+
+def test_progress_bar_reports_simulated_time(tmp_path, capsys):
+    run_mod.run_scene(Scene.from_dict(DROP), tmp_path, progress=True)
+    err = capsys.readouterr().err
+    assert "drop:" in err and "t=2/2" in err and "steps=" in err
+
+
+def test_resume_extends_a_finished_run_or_refuses_a_changed_scene(full, tmp_path):
+    scene = Scene.from_dict(DROP)
+    run_mod.run_scene(scene, tmp_path)
+    done = run_mod.run_scene(scene, tmp_path, resume=True)  # nothing left to do
+    assert done.segments == 0 and done.status == "end_time"
+    longer = run_mod.run_scene(dataclasses.replace(scene, t_end=2.5), tmp_path, resume=True)
+    assert longer.segments == 1 and longer.dataset["time"].values[-1] == 2.5
+    with pytest.raises(ValueError, match="differs from the one in the result file in Ca_f"):
+        run_mod.run_scene(dataclasses.replace(scene, Ca_f=-0.4), tmp_path, resume=True)
+    with pytest.raises(ValueError, match="no such result file"):
+        run_mod.run_scene(scene, tmp_path / "elsewhere", resume=True)
+
+
+class _FakeSnapshot(eqx.Module):
+    r: Array
+    y: Array
+    pressure_in: Array
+    brand_new: Array
+    spectrum: Array
+
+
+def test_writer_takes_every_snapshot_field_by_its_shape(tmp_path):
+    k, n1 = 3, 9
+    snaps = _FakeSnapshot(r=np.ones((k, n1)), y=np.zeros((k, n1)), pressure_in=np.arange(k * n1, dtype=float).reshape(k, n1),
+                          brand_new=np.arange(k, dtype=float), spectrum=np.ones((k, 4)))
+    scales = {"a": 5e-6, "E_s": 6.1e-6, "t_H": 1.3e-3}
+    ds = netcdf.to_dataset(np.array([0.0, 1.0, np.inf]), snaps, {"scene": {"x": 1}, "flag": True, "none": None},
+                           scales=scales)
+    assert ds.sizes["time"] == 2  # the +inf padding is dropped
+    assert ds["pressure_in"].dims == ("time", "node")
+    assert ds["brand_new"].dims == ("time",) and ds["brand_new"].attrs["long_name"] == "brand new"
+    assert ds["spectrum"].dims == ("time", "spectrum_dim1")
+    assert ds["pressure_in"].attrs["long_name"].startswith("pressure inside")
+    assert math.isclose(ds["pressure_in"].attrs["si_factor"], 6.1e-6 / 5e-6) and ds["pressure_in"].attrs["si_units"] == "Pa"
+    assert math.isclose(ds["time"].attrs["si_factor"], 1.3e-3)
+    path = tmp_path / "x.nc"
+    netcdf.write(ds, path)
+    with xr.open_dataset(path) as back:
+        np.testing.assert_array_equal(back["pressure_in"].values, snaps.pressure_in[:2])
+        assert json.loads(back.attrs["scene"]) == {"x": 1} and back.attrs["flag"] == 1
+
+
+def test_write_is_atomic(tmp_path, monkeypatch):
+    ds = netcdf.from_columns(np.array([0.0]), {"r": np.ones((1, 5)), "y": np.zeros((1, 5))}, {"status": "old"})
+    path = tmp_path / "x.nc"
+    netcdf.write(ds, path)
+
+    def broken(self, target, *a, **kw):
+        open(target, "wb").write(b"half a file")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", broken)
+    with pytest.raises(OSError):
+        netcdf.write(ds.assign_attrs(status="new"), path)
+    monkeypatch.undo()
+    assert netcdf.load(path).attrs["status"] == "old"  # the old file is intact
+    assert [p.name for p in tmp_path.iterdir()] == ["x.nc"]  # no temporary left behind

@@ -1,0 +1,153 @@
+"""Scene files: examples, physical units, derived groups, and the error messages for bad input."""
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+import capjax
+from capjax import units
+from capjax.scene import Scene
+
+EXAMPLES = sorted((Path(__file__).parent.parent / "examples").glob("*.toml"))
+RBC = {"radius": "5 um", "young_modulus": "6.1 uN/m", "viscosity_out": "1.6 mPa*s", "strain_rate": "75 1/s"}
+
+
+def _scene(tmp_path, text: str) -> Scene:
+    p = tmp_path / "s.toml"
+    p.write_text(text)
+    return Scene.from_toml(p)
+
+
+def test_examples_cover_the_papers_extensional_setups():
+    scenes = [Scene.from_toml(p) for p in EXAMPLES]
+    have = {(s.shape, s.law, s.C if s.law == "skalak" else None, round(s.Ca_f, 6), s.epsilon) for s in scenes}
+    for c, ca in [(1.0, 0.015), (1.0, 0.017), (1.0, 0.1), (10.0, 0.03), (10.0, 0.05)]:
+        assert ("evans_fung", "skalak", c, ca, 0.0) in have
+    for eps, ks in [(-0.3, 30), (-0.3, 60), (-0.5, 15)]:
+        assert ("legendre_p2", "neo_hookean", None, round(1 / ks, 6), eps) in have
+    assert any(s.physical is not None for s in scenes)
+    assert len({s.name for s in scenes}) == len(scenes)  # distinct output names
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.stem)
+def test_every_example_parses_builds_and_steps(path):
+    # building and a few explicit Euler steps of the eager vector field at N = 8:
+    # running every example to its end is a job for `capjax run`, not for CI
+    scene = dataclasses.replace(Scene.from_toml(path), n=8)
+    assert scene.name == path.stem
+    model = scene.build()
+    assert (model.bending is not None) == (scene.kappa_b > 0)
+    state = model.initial_state()
+    d0 = float(capjax.deformation(state.r, state.y))
+    v0 = float(capjax.volume(capjax.geometry(state.r, state.y)))
+    dt = 0.02
+    for _ in range(3):
+        v = model.vector_field(0.0, state)
+        state = jax.tree.map(lambda x, dx: x + dt * dx, state, v)
+    assert np.all(np.isfinite(state.r)) and np.all(np.isfinite(state.y))
+    d1 = float(capjax.deformation(state.r, state.y))
+    assert d1 > d0  # a uniaxial extension (Ca_f > 0) stretches along the axis
+    assert abs(float(capjax.volume(capjax.geometry(state.r, state.y))) / v0 - 1) < 1e-2
+
+
+def test_physical_units_give_the_nondimensional_groups():
+    s = Scene.from_dict({"physical": {**RBC, "bending_modulus": "2e-19 J", "duration": "130 ms",
+                                      "save_interval": "2.5 ms", "viscosity_in": "8 mPa*s"}})
+    mu, a, rate, e_s = 1.6e-3, 5e-6, 75.0, 6.1e-6
+    t_h = mu * a / e_s
+    assert math.isclose(s.Ca_f, mu * a * rate / e_s, rel_tol=1e-12)
+    assert math.isclose(s.kappa_b, 2e-19 / (a**2 * e_s), rel_tol=1e-12)
+    assert math.isclose(s.viscosity_ratio, 5.0, rel_tol=1e-12)
+    assert math.isclose(s.t_end, 0.130 / t_h, rel_tol=1e-12)
+    assert math.isclose(s.save_every, 2.5e-3 / t_h, rel_tol=1e-12)
+    assert math.isclose(s.time_unit_s(), t_h, rel_tol=1e-12)
+    origin = {name: how for name, _, how in s.groups()}
+    assert origin["flow.Ca_f"] == "= mu_out a strain_rate / E_s"
+    assert origin["membrane.C"] == "given"
+
+
+def test_unit_spellings_and_the_shear_modulus_by_law():
+    # the same quantity in other units, with the micro sign, gives the same groups
+    a = Scene.from_dict({"physical": RBC})
+    b = Scene.from_dict({"physical": {"radius": "0.005 mm", "young_modulus": "6.1e-6 N/m",
+                                      "viscosity_out": "0.0016 Pa*s", "strain_rate": "4500 1/min"}})
+    c = Scene.from_dict({"physical": {**RBC, "radius": "5 µm"}})
+    assert math.isclose(a.Ca_f, b.Ca_f, rel_tol=1e-12) and math.isclose(a.Ca_f, c.Ca_f, rel_tol=1e-12)
+    # E_s from G: Skalak 2G(1+2C)/(1+C), neo-Hookean 3G
+    g = {k: v for k, v in RBC.items() if k != "young_modulus"} | {"shear_modulus": "2 uN/m"}
+    for law, C, e_s in [("skalak", 1.0, 6e-6), ("skalak", 10.0, 2 * 2e-6 * 21 / 11), ("neo_hookean", 1.0, 6e-6)]:
+        s = Scene.from_dict({"membrane": {"law": law, "C": C}, "physical": g})
+        assert math.isclose(s.physical.scale("E_s"), e_s, rel_tol=1e-12)
+        assert math.isclose(s.Ca_f, 1.6e-3 * 5e-6 * 75 / e_s, rel_tol=1e-12)
+    drop = Scene.from_dict({"membrane": {"law": "drop"}, "physical": {
+        "radius": "5 um", "viscosity_out": "1 mPa*s", "strain_rate": "10 1/s", "surface_tension": "5 mN/m"}})
+    assert math.isclose(drop.Ca_f, 1e-3 * 5e-6 * 10 / 5e-3, rel_tol=1e-12)
+
+
+def test_resolved_scene_round_trips_through_json():
+    s = Scene.from_dict({"scene": {"name": "rbc"}, "membrane": {"C": 10.0}, "physical": {**RBC, "bending_modulus": "2e-19 J"}})
+    d = json.loads(s.to_json())
+    assert d["physical"]["inputs"]["radius"] == "5 um"
+    assert d["physical"]["derived"]["Ca_f"]["formula"] == "mu_out a strain_rate / E_s"
+    assert math.isclose(d["physical"]["scales"]["t_H"]["value"], 1.6e-3 * 5e-6 / 6.1e-6)
+    assert d["nondimensional"]["Ca_f"] == s.Ca_f and d["nondimensional"]["C"] == 10.0
+    assert Scene.from_resolved(s.to_json()) == s
+    plain = Scene.from_toml(EXAMPLES[0])
+    assert Scene.from_resolved(plain.resolved()) == plain
+
+
+def test_a_new_quantity_is_one_registry_entry(monkeypatch):
+    # what the electrostatics work will add: quantities with their dimension and range, and the groups
+    q = dict(units.QUANTITIES)
+    q["conductivity_out"] = units.Quantity("S/m", 1e-9, 1e3, "external conductivity sigma_e", "S/m")
+    q["conductivity_in"] = units.Quantity("S/m", 1e-9, 1e3, "internal conductivity sigma_i", "S/m")
+    q["membrane_capacitance"] = units.Quantity("F/m^2", 1e-6, 10.0, "membrane capacitance C_m", "F/m^2")
+    q["field_strength"] = units.Quantity("kV/cm", 0.0, 1e3, "field amplitude E0", "V/m")
+    groups = units.GROUPS + (units.Group("sigma_r", "field", "conductivity_in", ("conductivity_in", "conductivity_out"),
+                                         "sigma_i / sigma_e", lambda v: v["conductivity_in"] / v["conductivity_out"]),)
+    monkeypatch.setattr(units, "QUANTITIES", q)
+    monkeypatch.setattr(units, "GROUPS", groups)
+    p = units.resolve({"conductivity_out": "0.74 S/m", "conductivity_in": "780 mS/m",
+                       "membrane_capacitance": "0.035 F/m**2", "field_strength": "1.5 kV/cm"})
+    assert math.isclose(p.group_values()["sigma_r"], 0.78 / 0.74, rel_tol=1e-12)
+    assert math.isclose(dict(p.si)["field_strength"], 1.5e5, rel_tol=1e-12)
+    with pytest.raises(ValueError, match=r"physical.membrane_capacitance: .* wrong for this key.*F/m\^2"):
+        units.resolve({"membrane_capacitance": "0.035 F/m"})
+
+
+BAD = [
+    # (what, scene text, fragments the message must contain)
+    ("unknown key", '[physical]\nradius_um = "5 um"\n', ["unknown key physical.radius_um", "radius", "strain_rate"]),
+    ("unknown table", "[flows]\nCa_f = 0.1\n", ["unknown table [flows]", "flow"]),
+    ("unknown group key", "[flow]\nCaf = 0.1\n", ["unknown key flow.Caf", "Ca_f"]),
+    ("missing unit", '[physical]\nradius = "5"\n', ["physical.radius", "missing unit", "[length]", "valid range", "um"]),
+    ("number, no string", "[physical]\nradius = 5\n", ["physical.radius", "missing number or unit", 'radius = "5 um"']),
+    ("wrong dimension", '[physical]\nradius = "5 s"\n', ["physical.radius", "[time]", "[length]", "valid range"]),
+    ("out of range", '[physical]\nradius = "5 km"\n', ["physical.radius", "valid range is [0.001, 1e+06] um", "'5 km'"]),
+    ("unreadable unit", '[physical]\nradius = "5 furlongs_per_fortnight"\n', ["physical.radius", "cannot read"]),
+    ("malformed TOML", '[physical]\nradius = "5 um\n', ["malformed TOML"]),
+    ("derived out of range",
+     '[physical]\nradius = "5 um"\nyoung_modulus = "6.1 uN/m"\nviscosity_out = "1.6 mPa*s"\nstrain_rate = "1e5 1/s"\n',
+     ["flow.Ca_f", "derived from [physical]", "valid range is [-10, 10]"]),
+    ("given twice", '[flow]\nCa_f = 0.1\n[physical]\nradius = "5 um"\nyoung_modulus = "6.1 uN/m"\n'
+     'viscosity_out = "1.6 mPa*s"\nstrain_rate = "75 1/s"\n', ["flow.Ca_f is given and also derived", "give one"]),
+    ("incomplete", '[physical]\nstrain_rate = "75 1/s"\n', ["physical.strain_rate", "also needs", "viscosity_out", "radius"]),
+    ("two tension units", '[physical]\nyoung_modulus = "6 uN/m"\nshear_modulus = "2 uN/m"\n', ["one tension unit"]),
+    ("units in a group", '[flow]\nCa_f = "0.1 1/s"\n', ["flow.Ca_f", "nondimensional number", "[physical]"]),
+    ("group range", "[flow]\nCa_f = 20.0\n", ["flow.Ca_f", "valid range is [-10, 10]"]),
+    ("odd n", "[shape]\nn = 31\n", ["shape.n", "even integer"]),
+    ("bad name", '[scene]\nname = "a/b"\n', ["scene.name"]),
+]
+
+
+@pytest.mark.parametrize("what,text,fragments", BAD, ids=[b[0] for b in BAD])
+def test_bad_scenes_are_refused_with_the_field_unit_and_range(tmp_path, what, text, fragments):
+    with pytest.raises(ValueError) as e:
+        _scene(tmp_path, text)
+    for f in fragments:
+        assert f in str(e.value), (f, str(e.value))
