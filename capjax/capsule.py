@@ -1,10 +1,15 @@
 r"""The capsule model: membrane mechanics + Stokes flow as a pure vector field.
 
-The state is a pytree of node positions (material points); electric scenes add
-membrane charge to it. `CapsuleModel.vector_field` is what diffrax integrates:
+The state is a pytree of node positions (material points) and, in an electric
+scene that integrates charging, the membrane charge. `CapsuleModel.vector_field`
+is what diffrax integrates:
 
 $$\frac{d\mathbf x_j}{dt}=k_f\,\mathbf u(\mathbf x_j),\qquad
-\Delta\mathbf f=\Delta\mathbf f^{el}+\Delta\mathbf f^{b}.$$
+\Delta\mathbf f=\Delta\mathbf f^{el}+\Delta\mathbf f^{b}-Ca_e\Delta\mathbf f^E,$$
+
+with the charge's rate from `electrostatics.applied.ElectricField`. Every term is
+a Python-level option: a scene without bending, field or viscosity contrast
+compiles none of it.
 
 For a drop (constant tension, no reference shape) the nodes move with the
 normal velocity only, $(\mathbf u\cdot\mathbf n)\mathbf n$, since the tangential surface
@@ -18,6 +23,9 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ._checks import check_range
+from .electrostatics.applied import ElectricField
+from .electrostatics.charging import ChargeState
+from .electrostatics.potential import MembraneFields
 from .flow.boundary_integral import interface_velocity
 from .flow.farfield import AbstractFarField, Quiescent
 from .geometry import spectral
@@ -30,10 +38,13 @@ from .membrane.traction import RestShape
 
 
 class State(eqx.Module):
-    """Node positions of the meridian (radial `r`, axial `y`)."""
+    """Node positions of the meridian (radial `r`, axial `y`) and, in an electric scene
+    that integrates charging, the membrane charge (`ChargeState`, or $V_m$ for the
+    simplified law; None otherwise)."""
 
     r: Float[Array, " n1"]
     y: Float[Array, " n1"]
+    charge: ChargeState | Float[Array, " n1"] | None = None
 
 
 class Bending(eqx.Module):
@@ -52,6 +63,8 @@ class Tractions(eqx.Module):
     tension_s: Float[Array, " n1"]
     tension_phi: Float[Array, " n1"]
     jump: Float[Array, "n1 2"]
+    fields: MembraneFields | None = None
+    charge_rate: ChargeState | Float[Array, " n1"] | None = None
 
 
 class CapsuleModel(eqx.Module):
@@ -65,6 +78,7 @@ class CapsuleModel(eqx.Module):
     viscosity_ratio: float | Float[Array, ""]
     kinematic_factor: float | Float[Array, ""]
     filter_velocity: bool = eqx.field(static=True)
+    electric: ElectricField | None = None
 
     @classmethod
     def create(
@@ -78,6 +92,7 @@ class CapsuleModel(eqx.Module):
         kinematic_factor=1.0,
         filter_velocity: bool = True,
         quadrature: QuadratureRule | None = None,
+        electric: ElectricField | None = None,
     ) -> "CapsuleModel":
         check_range("viscosity_ratio lambda", viscosity_ratio, 1e-3, 1e3)
         check_range("kinematic_factor k_f", kinematic_factor, 0.0, None, lo_open=True)
@@ -93,6 +108,7 @@ class CapsuleModel(eqx.Module):
             viscosity_ratio=viscosity_ratio,
             kinematic_factor=kinematic_factor,
             filter_velocity=filter_velocity,
+            electric=electric,
         )
 
     @property
@@ -100,19 +116,25 @@ class CapsuleModel(eqx.Module):
         return self.plan.n
 
     def initial_state(self) -> State:
-        return State(r=self.rest.r, y=self.rest.y)
+        charge = None if self.electric is None else self.electric.initial_charge(self.n)
+        return State(r=self.rest.r, y=self.rest.y, charge=charge)
 
-    def tractions(self, state: State) -> Tractions:
+    def tractions(self, state: State, t=0.0) -> Tractions:
         geo = geometry(state.r, state.y)
         ls, lp = traction.stretches(geo, self.rest)
         t_s, t_p = self.law.tensions(ls, lp)
         f_n, f_t = traction.elastic_traction(geo, t_s, t_p)
         if self.bending is not None:
             f_n = f_n + traction.bending_traction(geo, self.bending.rigidity, self.bending.spontaneous_curvature)
-        return Tractions(geo=geo, tension_s=t_s, tension_phi=t_p, jump=traction.to_components(geo, f_n, f_t))
+        jump = traction.to_components(geo, f_n, f_t)
+        fields = rate = None
+        if self.electric is not None:
+            f_e, rate, fields = self.electric.load(self.plan, geo, state.charge, t)
+            jump = jump - f_e
+        return Tractions(geo=geo, tension_s=t_s, tension_phi=t_p, jump=jump, fields=fields, charge_rate=rate)
 
-    def velocity(self, state: State, tr: Tractions | None = None) -> Float[Array, "n1 2"]:
-        tr = self.tractions(state) if tr is None else tr
+    def velocity(self, state: State, tr: Tractions | None = None, t=0.0) -> Float[Array, "n1 2"]:
+        tr = self.tractions(state, t) if tr is None else tr
         u_inf = self.farfield.velocity(state.r, state.y)
         u = interface_velocity(self.plan, tr.geo, tr.jump, u_inf, self.viscosity_ratio)
         if self.filter_velocity:
@@ -123,10 +145,10 @@ class CapsuleModel(eqx.Module):
         return u
 
     def vector_field(self, t, state: State, args=None) -> State:
-        tr = self.tractions(state)
+        tr = self.tractions(state, t)
         u = self.kinematic_factor * self.velocity(state, tr)
         u_y = u[:, 1] - centroid_velocity(tr.geo, u)
-        return State(r=u[:, 0].at[0].set(0.0).at[-1].set(0.0), y=u_y)
+        return State(r=u[:, 0].at[0].set(0.0).at[-1].set(0.0), y=u_y, charge=tr.charge_rate)
 
 
 def centroid_velocity(geo: Geometry, u: Float[Array, "n1 2"]) -> Float[Array, ""]:

@@ -8,6 +8,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .capsule import CapsuleModel, State
+from .flow.pressure import capsule_pressure
 from .geometry import meridian, spectral
 from .geometry.spectral import EVEN, ODD
 
@@ -27,12 +28,20 @@ class Snapshot(eqx.Module):
     max_tension: Float[Array, ""]
     speed: Float[Array, ""]
     spectral_tail: Float[Array, ""]
+    pressure_in: Float[Array, " n1"]
+    pressure_out: Float[Array, " n1"]
+    transmembrane_potential: Float[Array, " n1"] | None = None
+    normal_field_in: Float[Array, " n1"] | None = None
+    normal_field_out: Float[Array, " n1"] | None = None
 
 
-def snapshot(model: CapsuleModel, state: State) -> Snapshot:
+def snapshot(model: CapsuleModel, state: State, t=0.0) -> Snapshot:
     """Diagnostics of one state. `spectral_tail` estimates the relative
-    discretisation error from the decay of the shape's spectral coefficients."""
-    tr = model.tractions(state)
+    discretisation error from the decay of the shape's spectral coefficients.
+    `pressure_in`/`pressure_out` are the fluid pressures just inside and just outside
+    the membrane at each node (`flow.pressure.capsule_pressure`). Electric scenes add
+    $V_m$ and the normal fields at time `t` (their amplitudes in an AC periodic state)."""
+    tr = model.tractions(state, t)
     geo = tr.geo
     rest_geo = meridian.geometry(model.rest.r, model.rest.y)
     a0 = meridian.area(rest_geo)
@@ -42,6 +51,13 @@ def snapshot(model: CapsuleModel, state: State) -> Snapshot:
     u = model.velocity(state, tr)
     tail = jnp.maximum(spectral.spectral_tail(state.r, ODD), spectral.spectral_tail(state.y, EVEN))
     tm = 0.5 * (tr.tension_s + tr.tension_phi)
+    pressure = capsule_pressure(model, state, tr)
+    electric = {}
+    if tr.fields is not None:
+        f = tr.fields
+        electric = {k: jnp.abs(v) if jnp.iscomplexobj(v) else v for k, v in (
+            ("transmembrane_potential", f.transmembrane_potential), ("normal_field_in", f.normal_field_in),
+            ("normal_field_out", f.normal_field_out))}
     return Snapshot(
         r=state.r,
         y=state.y,
@@ -57,9 +73,14 @@ def snapshot(model: CapsuleModel, state: State) -> Snapshot:
         max_tension=jnp.max(jnp.maximum(tr.tension_s, tr.tension_phi)),
         speed=jnp.max(jnp.abs(u)),
         spectral_tail=tail,
+        pressure_in=pressure.inside,
+        pressure_out=pressure.outside,
+        **electric,
     )
 
 
-def snapshots(model: CapsuleModel, states: State) -> Snapshot:
-    """`snapshot` mapped over a leading time axis."""
-    return jax.vmap(lambda s: snapshot(model, s))(states)
+def snapshots(model: CapsuleModel, states: State, times=None) -> Snapshot:
+    """`snapshot` mapped over a leading time axis (`times` matter only in an AC field)."""
+    if times is None:
+        return jax.vmap(lambda s: snapshot(model, s))(states)
+    return jax.vmap(lambda s, t: snapshot(model, s, t))(states, jnp.asarray(times))

@@ -322,7 +322,7 @@ def run_scene(
     with cc:
         try:
             if rec is None:
-                snap0 = _snapshot(model, state)
+                snap0 = _snapshot(model, state, _scalar(0.0))
                 rec = _Record()
                 rec.append(0.0, _host(snap0), _host(state), segment_steps=0, wall_time=wall())
                 flush(force=True)
@@ -340,7 +340,7 @@ def run_scene(
                 t_seg = float(seg.t) if np.isfinite(float(seg.t)) else t_now
                 if np.all(np.isfinite(new.r)) and np.all(np.isfinite(new.y)) and t_seg > t_now:
                     state, t_now = new, t_seg
-                    rec.append(t_now, _host(_snapshot(model, state)), state, segment_steps=n, wall_time=wall())
+                    rec.append(t_now, _host(_snapshot(model, state, _scalar(t_now))), state, segment_steps=n, wall_time=wall())
                 if k == 1:
                     first_seg_compiles = cc.count
                 if bar is not None:

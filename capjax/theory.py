@@ -782,3 +782,23 @@ __all__ += [
     "sphere_charging_system",
     "sphere_full_transient",
 ]
+
+
+def capsule_dc_steady_deformation_slope(poisson_ratio: float) -> float:
+    r"""$dD/dCa_e$ at $Ca_e\to0$ of a spherical elastic capsule (2D Young modulus $E_s$, Poisson
+    ratio $\nu$) at steady state in a DC field, non-conducting membrane ($\hat G_m=0$).
+
+    At steady state the charged membrane screens the interior ($\mathbf E_i=0$) and the outer
+    field is that of an insulating sphere, $E_{n,e}=0$, $E_{t,e}=\frac32\sin\theta$, so the Maxwell
+    traction is purely normal, $\tau_n=-\frac98\sin^2\theta=-\frac34+\frac34P_2(\cos\theta)$, whatever
+    $\sigma_r,\epsilon_r,\hat C_m$ (hence the paper's "independent of $\sigma_r$"). The fluids are at rest;
+    linear membrane statics on the unit sphere with displacement $wP_2\mathbf e_r+vP_2'\mathbf e_\theta$
+    and a normal load $AP_2$ ($A=\frac34Ca_e$, the constant part taken up by the pressure):
+    tangential balance $T_\theta'+\cot\theta(T_\theta-T_\phi)=0$ gives $v=A(1+\nu)/4E_s$, normal balance
+    $T_\theta+T_\phi=AP_2$ gives $w=A(5+\nu)/4E_s$; $D=\frac34w$, so
+
+    $$\frac{D}{Ca_e}=\frac{9}{64}\,(5+\nu).$$
+
+    (Derived here; cf. Karyappa, Deshmukh & Thaokar 2014, J. Fluid Mech. 754, for capsules in DC
+    fields.) Skalak: $\nu=C/(1+C)$."""
+    return 9.0 / 64.0 * (5.0 + poisson_ratio)

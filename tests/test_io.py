@@ -50,8 +50,8 @@ def test_run_writes_a_file_plain_xarray_opens_with_the_resolved_scene(full):
     assert full.status == "end_time" and full.ok
     with xr.open_dataset(full.path) as ds:  # plain xarray, default engine
         np.testing.assert_allclose(ds["time"].values, [0.0, 0.5, 1.0, 1.5, 2.0])
-        for f in dataclasses.fields(Snapshot):  # every Snapshot field, whatever it is now
-            assert f.name in ds, f.name
+        for f in dataclasses.fields(Snapshot):  # every Snapshot field a flow scene has, whatever it is now
+            assert (f.name in ds) == (f.default is not None), f.name
         assert ds["r"].dims == ("time", "node") and ds["deformation"].dims == ("time",)
         assert ds["tension_s"].attrs["long_name"] == "meridional tension T_s"
         assert ds["segment_steps"].values[1:].min() >= 1

@@ -7,6 +7,7 @@ shape: the trajectory up to the event is kept.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 STEADY = "steady_state"
@@ -31,8 +32,9 @@ def make_conditions(vector_field, steady_tol: float, pole_gap: float, spacing_ra
     """The four event conditions, in the order of `REASONS`."""
 
     def steady(t, y, args, **kw):
+        # every rate, the membrane charge's included, below the tolerance
         v = vector_field(t, y, args)
-        return jnp.maximum(jnp.max(jnp.abs(v.r)), jnp.max(jnp.abs(v.y))) < steady_tol
+        return jnp.max(jnp.stack([jnp.max(jnp.abs(a)) for a in jax.tree.leaves(v)])) < steady_tol
 
     def poles(t, y, args, **kw):
         return (y.y[0] - y.y[-1]) < pole_gap
@@ -42,6 +44,6 @@ def make_conditions(vector_field, steady_tol: float, pole_gap: float, spacing_ra
         return (jnp.min(d) < spacing_ratio * jnp.mean(d)) | jnp.any(y.r[1:-1] <= 0.0)
 
     def nonfinite(t, y, args, **kw):
-        return ~(jnp.all(jnp.isfinite(y.r)) & jnp.all(jnp.isfinite(y.y)))
+        return ~jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in jax.tree.leaves(y)]))
 
     return [steady, poles, tangled, nonfinite]

@@ -44,6 +44,9 @@ VARIABLES: dict[str, tuple[str, str]] = {
     "max_tension": ("largest principal tension over the membrane", "E_s"),
     "speed": ("largest node speed", "a/t_H"),
     "spectral_tail": ("relative size of the top quarter of the shape spectrum (discretisation error estimate)", "1"),
+    "transmembrane_potential": ("transmembrane potential V_m = V_i - V_e (amplitude |V_m| in an AC periodic state)", "E_0 a"),
+    "normal_field_in": ("normal electric field inside the membrane (amplitude in an AC periodic state)", "E_0"),
+    "normal_field_out": ("normal electric field outside the membrane (amplitude in an AC periodic state)", "E_0"),
     "segment_steps": ("solver steps taken in the segment that ended at this time", "count"),
     "wall_time": ("wall-clock time since the run started (summed over resumed sessions)", "s"),
 }
@@ -55,6 +58,8 @@ _SCALES = {
     "count": ("count", None, None),
     "s": ("seconds of wall-clock time", None, None),
     "a": ("a (equivalent-sphere radius)", "m", lambda s: s["a"]),
+    "E_0 a": ("E_0 a (applied field times radius)", "V", lambda s: s["E_0"] * s["a"]),
+    "E_0": ("E_0 (applied field strength)", "V/m", lambda s: s["E_0"]),
     "a^2": ("a^2", "m^2", lambda s: s["a"] ** 2),
     "a^3": ("a^3", "m^3", lambda s: s["a"] ** 3),
     "E_s": ("E_s (membrane surface Young modulus)", "N/m", lambda s: s["E_s"]),
@@ -82,14 +87,25 @@ def var_attrs(name: str, scales: dict | None = None) -> dict:
 
 
 def snapshot_columns(snaps) -> dict[str, np.ndarray]:
-    """Every field of a (time-stacked) Snapshot, or any dataclass/eqx.Module of arrays, as numpy."""
-    return {f.name: np.asarray(getattr(snaps, f.name)) for f in dataclasses.fields(snaps)}
+    """Every field of a (time-stacked) Snapshot, or any dataclass/eqx.Module of arrays, as numpy
+    (fields that are None, e.g. the electric ones of a flow scene, are left out)."""
+    return {f.name: np.asarray(getattr(snaps, f.name)) for f in dataclasses.fields(snaps)
+            if getattr(snaps, f.name) is not None}
 
 
 def state_columns(states, have=()) -> dict[str, np.ndarray]:
-    """State fields the snapshot does not already carry, as `state_<name>`."""
-    return {f"state_{f.name}": np.asarray(getattr(states, f.name))
-            for f in dataclasses.fields(states) if f.name not in have}
+    """State fields the snapshot does not already carry, as `state_<name>`; a nested module
+    (the membrane's `ChargeState`) as `state_<name>_<field>`."""
+    out = {}
+    for f in dataclasses.fields(states):
+        v = getattr(states, f.name)
+        if f.name in have or v is None:
+            continue
+        if dataclasses.is_dataclass(v):
+            out.update({f"state_{f.name}_{g.name}": np.asarray(getattr(v, g.name)) for g in dataclasses.fields(v)})
+        else:
+            out[f"state_{f.name}"] = np.asarray(v)
+    return out
 
 
 def _json_safe(v):
@@ -145,7 +161,11 @@ def columns(ds: xr.Dataset) -> tuple[np.ndarray, dict[str, np.ndarray]]:
 
 
 def read_state(ds: xr.Dataset, state_cls, index: int = -1):
-    """The state at time `index` (default: the last), from `name` or `state_<name>` variables."""
+    """The state at time `index` (default: the last), from `name`, `state_<name>` or
+    `state_<name>_<field>` (a membrane `ChargeState`) variables; an optional field absent
+    from the file (default None) stays None."""
+    from ..electrostatics.charging import ChargeState
+
     kw = {}
     for f in dataclasses.fields(state_cls):
         for name in (f.name, f"state_{f.name}"):
@@ -153,7 +173,13 @@ def read_state(ds: xr.Dataset, state_cls, index: int = -1):
                 kw[f.name] = np.asarray(ds[name].values[index], dtype=np.float64)
                 break
         else:
-            raise ValueError(f"the result file has no variable {f.name!r} (or state_{f.name}) to resume from")
+            nested = {g.name: f"state_{f.name}_{g.name}" for g in dataclasses.fields(ChargeState)}
+            if all(v in ds for v in nested.values()):
+                kw[f.name] = ChargeState(**{k: np.asarray(ds[v].values[index], dtype=np.float64) for k, v in nested.items()})
+            elif f.default is None:
+                kw[f.name] = None
+            else:
+                raise ValueError(f"the result file has no variable {f.name!r} (or state_{f.name}) to resume from")
     return state_cls(**kw)
 
 
