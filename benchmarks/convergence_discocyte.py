@@ -8,9 +8,9 @@ the transient (t = 5: the biconcave cavities are opening, the hardest part) and 
 the steady state, the wall time (compile excluded, measured separately), the number
 of steps, and the error against the reference resolution. Writes
 `docs/convergence_discocyte.md` and `docs/figures/convergence_discocyte.png`.
-Time-integration error is kept below the spatial error by rtol = 1e-9, and the
-steady state is declared at max |dx/dt| < 1e-7, so D at steady state carries an
-error of about 1e-7 / (slowest relaxation rate ~ 0.3) ~ 3e-7.
+Time-integration error is kept below the spatial error by rtol = 1e-8, and the
+steady state is declared at max |dx/dt| < 1e-6, so D at steady state carries an
+error of about 1e-6 / (slowest relaxation rate ~ 0.3) ~ 3e-6.
 """
 
 from __future__ import annotations
@@ -51,8 +51,8 @@ def shape_at(r, y, n_ref):
 
 def run(n):
     model = model_for(n)
-    solve = eqx.filter_jit(lambda m: simulate(m, 200.0, jnp.asarray([T_TRANSIENT]), rtol=1e-9, atol=1e-11,
-                                              steady_tol=1e-7, max_steps=400000))
+    solve = eqx.filter_jit(lambda m: simulate(m, 200.0, jnp.asarray([T_TRANSIENT]), rtol=1e-8, atol=1e-10,
+                                              steady_tol=1e-6, max_steps=400000))
     t0 = time.perf_counter()
     solve = solve.lower(model).compile() if hasattr(solve, "lower") else solve
     compile_s = time.perf_counter() - t0
@@ -73,8 +73,8 @@ def run(n):
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--ns", type=int, nargs="+", default=[16, 24, 32, 48, 64])
-    p.add_argument("--reference", type=int, default=96)
+    p.add_argument("--ns", type=int, nargs="+", default=[16, 24, 32, 40])
+    p.add_argument("--reference", type=int, default=48)
     args = p.parse_args(argv)
     out = ROOT / "benchmarks" / "results"
     out.mkdir(parents=True, exist_ok=True)
@@ -108,7 +108,7 @@ def write(res, n_ref):
         "",
         f"`python benchmarks/convergence_discocyte.py`, {date.today()}, {platform.machine()} CPU "
         f"({jax.devices()[0].platform}), jax {jax.__version__}. Discocyte, Skalak C = 1, kappa_b = 1e-3, "
-        f"Ca_f = 0.1; Tsit5 rtol = 1e-9; steady at max |dx/dt| < 1e-7. Errors against N = {n_ref}. "
+        f"Ca_f = 0.1; Tsit5 rtol = 1e-8; steady at max |dx/dt| < 1e-6. Errors against N = {n_ref}. "
         "Shape error: max node distance after spectral resampling onto the reference nodes. "
         "Wall time excludes compilation (listed separately).",
         "",
