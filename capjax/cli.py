@@ -79,7 +79,7 @@ def run(
     typer.echo(f"status: {res.status} -- {res.diagnosis}")
     if res.segments == 0 and resume:
         typer.echo("nothing to resume: the stored run has already finished")
-    typer.echo(f"t_final = {res.t_final:.4g} t_H, steps = {ds.attrs['num_steps']}, segments = {res.segments} "
+    typer.echo(f"t_final = {res.t_final:.4g} {scene.time_unit}, steps = {ds.attrs['num_steps']}, segments = {res.segments} "
                f"(compiles {res.compiles}, after the first segment {res.compiles_after_first_segment}), "
                f"wall = {res.wall_time_s:.1f} s")
     last = ds.isel(time=-1)
@@ -100,7 +100,7 @@ def plot(
     result: Path = typer.Argument(..., metavar="RESULT.nc", help="a result file written by `capjax run`"),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="figure file",
                                        show_default="RESULT_summary.png next to RESULT.nc"),
-    times: Optional[str] = typer.Option(None, "--times", help="comma-separated times (in t_H) for the shapes and tensions"),
+    times: Optional[str] = typer.Option(None, "--times", help="comma-separated times (in the scene's time unit, t_H or t_e) for the shapes and tensions"),
     shapes_only: bool = typer.Option(False, "--shapes-only", help="only the shape figure"),
 ):
     """Figures from a saved result: shapes mirrored about the axis, D and area change against
@@ -123,25 +123,43 @@ def plot(
 
 @app.command()
 def info(scene_file: Path = typer.Argument(..., metavar="SCENE", help="scene file (TOML)")):
-    """Print the resolved scene: nondimensional groups (given or derived from [physical]), time scales,
-    physical inputs and scales."""
+    """Print the resolved scene: nondimensional groups (given or derived from [physical]), time scales
+    (electric scenes: t_e, t_H, t_cap, t_MW, 1/omega), physical inputs and scales."""
     scene = _load_scene(scene_file)
-    typer.echo(f"scene {scene.name}: {scene.shape} (N = {scene.n}), {scene.law} membrane, {scene.flow} flow")
+    field = ""
+    if scene.electric:
+        kind = "DC" if scene.omega_te() == 0 else "AC"
+        mode = (f"{scene.charging} charging, periodic state and cycle-averaged traction at each shape"
+                if scene.periodic and kind == "AC" else "steady charge state at each shape" if scene.periodic
+                else f"{scene.charging} charging integrated in time")
+        field = f", {kind} electric field ({mode})"
+    typer.echo(f"scene {scene.name}: {scene.shape} (N = {scene.n}), {scene.law} membrane, {scene.flow} flow{field}")
     if scene.description:
         typer.echo(f"  {scene.description}")
     typer.echo("nondimensional groups:")
     for name, value, origin in scene.groups():
         typer.echo(f"  {name:24s} {value:<12.6g} {origin}")
-    typer.echo("time scales:")
+    unit = scene.time_unit
+    why = "the membrane charge is integrated in time" if unit == "t_e" else (
+        "hydrodynamic time; the field is quasi-static" if scene.electric else "hydrodynamic time")
+    typer.echo(f"time scales (time unit {unit}: {why}):")
     for name, value, sec in scene.time_scales():
+        v = f"{value:10.4g} {unit}" if value is not None else f"{'?':>10s} {unit}"
         s = "" if sec is None else f"  = {sec:.4g} s"
-        typer.echo(f"  {name:34s} {value:10.4g} t_H{s}")
+        typer.echo(f"  {name:46s} {v}{s}")
+    for note in scene.notes():
+        typer.echo(f"note: {note}")
     if scene.physical is not None:
+        from .units import SCALE_UNITS
+
         typer.echo("physical inputs:")
         for k, v in scene.physical.inputs:
             typer.echo(f"  {k:24s} {v}")
-        units = {"a": "m", "E_s": "N/m", "mu": "Pa s", "t_H": "s"}
-        typer.echo("scales: " + ", ".join(f"{k} = {v:.4g} {units[k]}" for k, v in scene.physical.scales))
+        def scale(k, v):
+            u = SCALE_UNITS[k].replace("*", " ")
+            return f"{k} = {v:.4g}" + ("" if u == "1" else f" {u}")
+
+        typer.echo("scales: " + ", ".join(scale(k, v) for k, v in scene.physical.scales))
     typer.echo(f"run: solver {scene.solver}, rtol {scene.rtol:g}, atol {scene.atol:g}, steady_tol {scene.steady_tol:g}, "
                f"max_steps {scene.max_steps}")
 

@@ -146,6 +146,11 @@ class CompileCounter:
         return False
 
 
+def scene_time_unit(attrs) -> str:
+    """The run's time unit ("t_e" for a membrane charge state, else "t_H")."""
+    return attrs.get("time_unit", "t_H")
+
+
 class _Record:
     """The result so far, as per-time columns; becomes the dataset on every write."""
 
@@ -167,7 +172,8 @@ class _Record:
         return np.asarray(self.cols[name])
 
     def dataset(self, attrs, scales):
-        return netcdf.from_columns(np.asarray(self.times), {k: np.stack(v) for k, v in self.cols.items()}, attrs, scales)
+        return netcdf.from_columns(np.asarray(self.times), {k: np.stack(v) for k, v in self.cols.items()}, attrs, scales,
+                                   scene_time_unit(attrs))
 
 
 @dataclasses.dataclass
@@ -287,6 +293,7 @@ def run_scene(
         return {
             "capjax_version": __version__,
             "scene": scene.to_json(),
+            "time_unit": scene.time_unit,
             "status": status,
             "diagnosis": DIAGNOSIS[status],
             "t_final": t_now,
@@ -379,6 +386,6 @@ def _host(tree):
 def _progress_bar(scene: Scene, t_start: float):
     from tqdm.auto import tqdm
 
-    return tqdm(total=scene.t_end, initial=t_start, unit="t_H", desc=scene.name, file=sys.stderr,
+    return tqdm(total=scene.t_end, initial=t_start, unit=scene.time_unit, desc=scene.name, file=sys.stderr,
                 bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.4g}/{total:.4g} [{elapsed}<{remaining}{postfix}]")
 

@@ -111,9 +111,16 @@ def test_info_prints_groups_and_time_scales():
     assert "radius                   5 um" in out
     plain = _invoke("info", EXAMPLES / "discocyte_extensional.toml").output
     assert "flow.Ca_f                0.1          given" in plain and "1 / strain rate = t_H / |Ca_f|" in plain
+    assert "electric" not in plain and "t_e =" not in plain  # a flow scene says nothing of fields
+    # an electric scene: its groups, the time unit t_e and the electric time scales
+    dc = _invoke("info", EXAMPLES / "dc_sigma0.1_Ca0.02.toml").output
+    for text in ("DC electric field", "electric.Ca_e            0.02         given", "electric.sigma_r         0.1",
+                 "time scales (time unit t_e", "t_cap = Cm (1/2 + 1/sigma_r) t_e (paper 2.3)          525 t_e",
+                 "t_MW = (2 + eps_r)/(2 + sigma_r) t_e"):
+        assert text in dc, text
 
 
-def _fake_dataset(pressure: bool):
+def _fake_dataset(pressure: bool, vm: bool = False):
     k, n1 = 4, 17
     th = np.linspace(0, np.pi, n1)
     cols = {"r": np.stack([np.sin(th)] * k), "y": np.stack([(1 + 0.1 * i) * np.cos(th) for i in range(k)]),
@@ -122,6 +129,8 @@ def _fake_dataset(pressure: bool):
             "deformation": np.linspace(0, 0.1, k), "area_change_percent": np.linspace(0, 2, k)}
     if pressure:
         cols |= {"pressure_in": np.ones((k, n1)), "pressure_out": np.stack([np.cos(th)] * k)}
+    if vm:
+        cols |= {"transmembrane_potential": np.stack([1.5 * np.cos(th) * (1 - np.exp(-i)) for i in range(k)])}
     return netcdf.from_columns(np.arange(k, dtype=float), cols, {"status": "end_time"})
 
 
@@ -136,6 +145,10 @@ def test_plot_writes_the_summary_figure_with_pressure_when_present(tmp_path):
         assert f"wrote {png}" in res.output
         heights[pressure] = _png_ok(png)[0]
     assert heights[True] > 1.3 * heights[False]  # the extra row of pressure panels
+    nc = tmp_path / "vm.nc"
+    netcdf.write(_fake_dataset(True, vm=True), nc)
+    assert _invoke("plot", nc).exit_code == 0
+    assert _png_ok(tmp_path / "vm_summary.png")[0] > 1.2 * heights[True]  # and one of V_m panels
     res = _invoke("plot", tmp_path / "p0.nc", "--out", tmp_path / "s.png", "--shapes-only")
     assert res.exit_code == 0 and _png_ok(tmp_path / "s.png")
     assert figures.time_indices(_fake_dataset(False), [0.9, 3.2]) == [1, 3]

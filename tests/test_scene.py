@@ -25,13 +25,33 @@ def _scene(tmp_path, text: str) -> Scene:
 
 def test_examples_cover_the_papers_extensional_setups():
     scenes = [Scene.from_toml(p) for p in EXAMPLES]
-    have = {(s.shape, s.law, s.C if s.law == "skalak" else None, round(s.Ca_f, 6), s.epsilon) for s in scenes}
+    have = {(s.shape, s.law, s.C if s.law == "skalak" else None, round(s.Ca_f, 6), s.epsilon) for s in scenes
+            if s.flow == "extensional"}
     for c, ca in [(1.0, 0.015), (1.0, 0.017), (1.0, 0.1), (10.0, 0.03), (10.0, 0.05)]:
         assert ("evans_fung", "skalak", c, ca, 0.0) in have
     for eps, ks in [(-0.3, 30), (-0.3, 60), (-0.5, 15)]:
         assert ("legendre_p2", "neo_hookean", None, round(1 / ks, 6), eps) in have
     assert any(s.physical is not None for s in scenes)
     assert len({s.name for s in scenes}) == len(scenes)  # distinct output names
+
+
+def test_examples_cover_the_papers_electric_setups():
+    scenes = [Scene.from_toml(p) for p in EXAMPLES]
+    el = [s for s in scenes if s.electric]
+    assert all(s.flow == "quiescent" and s.shape == "evans_fung" and s.law == "skalak" and s.kappa_b == 1e-3 for s in el)
+    dc = {(s.sigma_r, s.Ca_e, s.kinematic_factor_used()) for s in el if s.omega == 0}
+    for case in [(0.1, 0.02, 1.0), (0.1, 0.05, 1.0), (10.0, 0.3, 1.0), (10.0, 0.5, 1.0), (10.0, 0.4, 1.0), (10.0, 0.4, 0.01)]:
+        assert case in dc, case
+    for s in el:
+        if s.omega == 0:  # the paper's DC set-up: C_m = 50, G_m = 0, full charging in time, t_e units
+            assert (s.Cm, s.Gm, s.charging, s.periodic, s.eps_r, s.viscosity_ratio) == (50.0, 0.0, "full", False, 1.0, 1.0)
+            assert s.time_unit == "t_e"
+        else:  # the paper's RBC procedure: omega = 2.5 in 1/(C_m t_e), periodic, simplified, t_H units
+            assert (s.omega, s.omega_unit, s.charging, s.periodic, s.eps_r) == (2.5, "Cm_t_e", "simplified", True, 0.6)
+            assert s.time_unit == "t_H" and math.isclose(s.omega_te() * s.Cm, 2.5)
+    ac = {(s.C, s.Ca_e, s.sigma_r) for s in el if s.omega > 0 and s.physical is None}
+    assert ac == {(1.0, 0.5, 1.054), (1.0, 1.0, 1.054), (10.0, 0.5, 1.054), (10.0, 1.0, 1.054), (1.0, 0.5, 10.0)}
+    assert all(s.viscosity_ratio == 1.0 for s in el if s.physical is None)  # the paper's "lambda = 1" for speed
 
 
 @pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.stem)
@@ -51,8 +71,18 @@ def test_every_example_parses_builds_and_steps(path):
         state = jax.tree.map(lambda x, dx: x + dt * dx, state, v)
     assert np.all(np.isfinite(state.r)) and np.all(np.isfinite(state.y))
     d1 = float(capjax.deformation(state.r, state.y))
-    assert d1 > d0  # a uniaxial extension (Ca_f > 0) stretches along the axis
     assert abs(float(capjax.volume(capjax.geometry(state.r, state.y))) / v0 - 1) < 1e-2
+    assert (model.electric is not None) == scene.electric  # no electrostatics in a flow scene
+    if not scene.electric:
+        assert d1 > d0  # a uniaxial extension (Ca_f > 0) stretches along the axis
+    elif scene.periodic:
+        # the RBC's periodic state at omega C_m = 2.5: compressive at the equator, the axis lengthens
+        assert d1 > d0 and state.charge is None
+    else:
+        # DC from an uncharged membrane: the charge builds up (after 0.06 t_e, before t_MW, the shape
+        # has barely felt the field: no sign to check)
+        q = np.concatenate([np.ravel(x) for x in jax.tree.leaves(state.charge)])
+        assert np.all(np.isfinite(q)) and np.max(np.abs(q)) > 1e-3
 
 
 def test_physical_units_give_the_nondimensional_groups():
@@ -102,20 +132,24 @@ def test_resolved_scene_round_trips_through_json():
 
 
 def test_a_new_quantity_is_one_registry_entry(monkeypatch):
-    # what the electrostatics work will add: quantities with their dimension and range, and the groups
+    # a quantity is one QUANTITIES entry (dimension, range), a group one GROUPS entry
     q = dict(units.QUANTITIES)
-    q["conductivity_out"] = units.Quantity("S/m", 1e-9, 1e3, "external conductivity sigma_e", "S/m")
-    q["conductivity_in"] = units.Quantity("S/m", 1e-9, 1e3, "internal conductivity sigma_i", "S/m")
-    q["membrane_capacitance"] = units.Quantity("F/m^2", 1e-6, 10.0, "membrane capacitance C_m", "F/m^2")
-    q["field_strength"] = units.Quantity("kV/cm", 0.0, 1e3, "field amplitude E0", "V/m")
-    groups = units.GROUPS + (units.Group("sigma_r", "field", "conductivity_in", ("conductivity_in", "conductivity_out"),
-                                         "sigma_i / sigma_e", lambda v: v["conductivity_in"] / v["conductivity_out"]),)
+    q["membrane_viscosity"] = units.Quantity("N*s/m", 0.0, 1.0, "membrane surface viscosity mu_s", "N*s/m")
+    groups = units.GROUPS + (units.Group("Bq", "membrane", "membrane_viscosity", ("membrane_viscosity", "mu", "a"),
+                                         "mu_s / (mu_out a)", lambda v: v["membrane_viscosity"] / (v["mu"] * v["a"])),)
     monkeypatch.setattr(units, "QUANTITIES", q)
     monkeypatch.setattr(units, "GROUPS", groups)
-    p = units.resolve({"conductivity_out": "0.74 S/m", "conductivity_in": "780 mS/m",
-                       "membrane_capacitance": "0.035 F/m**2", "field_strength": "1.5 kV/cm"})
-    assert math.isclose(p.group_values()["sigma_r"], 0.78 / 0.74, rel_tol=1e-12)
+    p = units.resolve({"radius": "5 um", "viscosity_out": "1 mPa*s", "membrane_viscosity": "1e-8 N*s/m"})
+    assert math.isclose(p.group_values()["Bq"], 1e-8 / (1e-3 * 5e-6), rel_tol=1e-12)
+    with pytest.raises(ValueError, match=r"physical.membrane_viscosity: .* wrong for this key.*N\*s/m"):
+        units.resolve({"membrane_viscosity": "1e-8 N/m"})
+    # the electric quantities are such entries
+    p = units.resolve({"radius": "5 um", "young_modulus": "6.1 uN/m", "conductivity_out": "0.74 S/m",
+                       "conductivity_in": "780 mS/m", "permittivity_out": 70, "viscosity_out": "1 mPa*s",
+                       "membrane_capacitance": "3.5 uF/cm^2", "field_strength": "1.5 kV/cm"}, time_unit="t_e")
+    assert math.isclose(dict(p.si)["membrane_capacitance"], 0.035, rel_tol=1e-12)
     assert math.isclose(dict(p.si)["field_strength"], 1.5e5, rel_tol=1e-12)
+    assert math.isclose(p.group_values()["sigma_r"], 0.78 / 0.74, rel_tol=1e-12)
     with pytest.raises(ValueError, match=r"physical.membrane_capacitance: .* wrong for this key.*F/m\^2"):
         units.resolve({"membrane_capacitance": "0.035 F/m"})
 
@@ -142,6 +176,50 @@ BAD = [
     ("group range", "[flow]\nCa_f = 20.0\n", ["flow.Ca_f", "valid range is [-10, 10]"]),
     ("odd n", "[shape]\nn = 31\n", ["shape.n", "even integer"]),
     ("bad name", '[scene]\nname = "a/b"\n', ["scene.name"]),
+    # electric scenes
+    ("negative sigma_r", "[electric]\nCa_e = 0.1\nsigma_r = -1.0\nCm = 50.0\n",
+     ["electric.sigma_r", "got -1", "valid range is (1e-06, 1e+06]"]),
+    ("unknown electric key", "[electric]\nCa_e = 0.1\nsigmar = 1.0\n", ["unknown key electric.sigmar", "sigma_r", "omega_unit"]),
+    ("electric without Ca_e", "[electric]\nsigma_r = 1.0\nCm = 50.0\n", ["electric.Ca_e", "physical.field_strength"]),
+    ("electric without Cm", "[electric]\nCa_e = 0.1\nsigma_r = 1.0\n", ["electric.Cm", "membrane_capacitance"]),
+    ("electric number with a unit", '[electric]\nCa_e = 0.1\nsigma_r = 1.0\nCm = "0.035 F/m^2"\n',
+     ["electric.Cm", "nondimensional number", "[physical]", "membrane_capacitance"]),
+    ("bad omega_unit", '[electric]\nCa_e = 0.1\nsigma_r = 1.0\nCm = 50.0\nomega = 2.5\nomega_unit = "MHz"\n',
+     ["electric.omega_unit", "'t_e', 't_cap', 'Cm_t_e'", "'MHz'"]),
+    ("bad charging", '[electric]\nCa_e = 0.1\nsigma_r = 1.0\nCm = 50.0\ncharging = "fast"\n',
+     ["electric.charging", "'full', 'simplified'"]),
+    ("periodic not a bool", '[electric]\nCa_e = 0.1\nsigma_r = 1.0\nCm = 50.0\nperiodic = "yes"\n',
+     ["electric.periodic", "true or false"]),
+    ("negative t_H", "[electric]\nCa_e = 0.1\nsigma_r = 1.0\nCm = 50.0\nt_H = -1.0\n", ["electric.t_H", "valid range is (0, inf)"]),
+    ("k_f and t_H disagree", "[flow]\nkinematic_factor = 0.5\n[electric]\nCa_e = 0.1\nsigma_r = 1.0\nCm = 50.0\nt_H = 100.0\n",
+     ["flow.kinematic_factor = 0.5 contradicts electric.t_H = 100", "give one"]),
+    ("conductivity missing unit", '[physical]\nconductivity_out = "0.74"\n',
+     ["physical.conductivity_out", "missing unit", "S/m", "valid range"]),
+    ("C_m wrong dimension", '[physical]\nmembrane_capacitance = "0.035 F/m"\n',
+     ["physical.membrane_capacitance", "wrong for this key", "F/m^2", "valid range [1e-06, 10] F/m^2"]),
+    ("G_m wrong dimension", '[physical]\nmembrane_conductance = "0.1 S/m"\n',
+     ["physical.membrane_conductance", "wrong for this key", "S/m^2"]),
+    ("field in V", '[physical]\nfield_strength = "100 V"\n', ["physical.field_strength", "wrong for this key", "kV/cm"]),
+    ("permittivity with a unit", '[physical]\npermittivity_out = "6.2e-10 F/m"\n',
+     ["physical.permittivity_out", "plain number", "eps0"]),
+    ("permittivity range", "[physical]\npermittivity_out = 0.5\n", ["physical.permittivity_out", "valid range is [1, 10000]"]),
+    ("frequency in rad/s", '[physical]\nfrequency = "1e7 rad/s"\n', ["physical.frequency", "angular_frequency", "Hz"]),
+    ("angular frequency in Hz", '[physical]\nangular_frequency = "10 MHz"\n', ["physical.angular_frequency", "physical.frequency"]),
+    ("two frequencies", '[physical]\nfrequency = "1 MHz"\nangular_frequency = "1e6 rad/s"\n', ["one of frequency", "angular_frequency"]),
+    ("k_f needs t_H", '[electric]\nCa_e = 0.1\nsigma_r = 1.0\nCm = 50.0\n[physical]\npermittivity_out = 80\n'
+     'conductivity_out = "1 S/m"\n', ["physical.conductivity_out", "electric.t_H", "also needs", "viscosity_out"]),
+    ("field without permittivity", '[physical]\nradius = "5 um"\nyoung_modulus = "6.1 uN/m"\nfield_strength = "1 kV/cm"\n',
+     ["physical.field_strength", "electric.Ca_e", "also needs", "permittivity_out"]),
+    ("derived Ca_e out of range", '[electric]\nsigma_r = 1.0\nCm = 50.0\n[physical]\nradius = "5 um"\nyoung_modulus = "6.1 uN/m"\n'
+     'permittivity_out = 70\nfield_strength = "1000 kV/cm"\n',
+     ["electric.Ca_e (= eps_e eps0 a E0^2 / E_s, derived from [physical])", "valid range is [0, 1000]"]),
+    ("sigma_r given twice", '[electric]\nCa_e = 0.1\nsigma_r = 1.0\nCm = 50.0\n[physical]\nconductivity_out = "1 S/m"\n'
+     'conductivity_in = "1 S/m"\nradius = "5 um"\nyoung_modulus = "6.1 uN/m"\nviscosity_out = "1 mPa*s"\npermittivity_out = 80\n',
+     ["electric.sigma_r is given and also derived", "give one"]),
+    ("omega unit with a physical frequency", '[electric]\nCa_e = 0.1\nsigma_r = 1.0\nCm = 50.0\nomega_unit = "t_cap"\n'
+     'periodic = true\n'
+     '[physical]\nfrequency = "1 MHz"\npermittivity_out = 80\nconductivity_out = "1 S/m"\n',
+     ["electric.omega_unit", "1/t_e"]),
 ]
 
 

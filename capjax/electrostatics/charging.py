@@ -31,17 +31,16 @@ the normal fields are slaved to $V_m$ by $\sigma_rE_{n,i}=E_{n,e}$, and
 
 $$\hat C_m\frac{dV_m}{dt}=E_{n,e}-\hat G_mV_m\qquad(t\text{ in }t_e).$$
 
-*Erratum (paper eq. modccont).* The paper writes $\sigma_rE_{n,i}=E_{n,e}=dV_m/dt$ with time in units
-of $t_{cap}t_e$, $t_{cap}=\hat C_m(\frac12+\sigma_r^{-1})$. Rescaling the line above gives instead
-$E_{n,e}=\frac{\hat C_m}{t_{cap}}\frac{dV_m}{d\tau}+\hat G_mV_m$, with $\hat C_m/t_{cap}=2\sigma_r/(2+\sigma_r)$
-($0.69$ for the RBC's $\sigma_r=1.054$): the factor was dropped (and $\hat G_m$, negligible at
-$6.75\cdot10^{-7}$). Only with the factor does a sphere charge as $1-e^{-\tau}$ in its own time
-unit, and the steady state does not depend on it. Here everything is in $t_e$;
-`charging_time` gives $t_{cap}$ for converting ($\tau=t/t_{cap}$, $\omega_{t_e}=\omega_{t_{cap}}/t_{cap}$).
-For the paper's RBC ($\hat C_m=282$, $\sigma_r=1.054$) $t_{cap}=408.6$, $\tilde t_e=0.84$ ns, so its
-$\omega=2.5/\tilde t_{cap}=7.3\cdot10^6$ rad/s, i.e. 1.16 MHz: the quoted "~10 MHz" matches only if
-$\omega$ is read as a frequency in Hz ($2.5/\tilde t_{cap}$ = 7.3 MHz), and "$\omega<t_{cap}^{-1}$" (its RBC
-section) contradicts $\omega=2.5>1$ in those units. A sphere's $|V_m|/\frac32E_0a=1/|1+2.5i|=0.37$ there.
+*The paper's time units (eq. modccont).* The paper writes $\sigma_rE_{n,i}=E_{n,e}=dV_m/dt$ with time
+in units of $t_{cap}t_e$. With the RBC section's own $\tilde t_{cap}=282\,\tilde t_e$, i.e. $t_{cap}=\hat C_m$,
+this is the line above rescaled, exact apart from the dropped $\hat G_mV_m$ ($\hat G_m=6.75\cdot10^{-7}$).
+It is not exact with §2.3's $t_{cap}=\hat C_m(\frac12+\sigma_r^{-1})$: the two sections define
+$t_{cap}$ differently. With the RBC section's definition, its $\omega=2.5$ is $2.5/(282\,\tilde t_e)=1.06\cdot10^7$
+rad/s, i.e. 1.68 MHz. The quoted "~10 MHz" holds only if $1.06\cdot10^7$ is read as a frequency in Hz.
+The statement "$\omega<t_{cap}^{-1}$" fails in either unit ($\omega t_{cap}=2.5$ or 3.6). At that frequency a
+sphere's $|V_m|/\frac32E_0a=1/|1+2.5(\frac12+\sigma_r^{-1})i|=0.27$ (0.37 if $\omega$ is read in units of §2.3's
+$1/t_{cap}$; see `docs/rbc_parameters.md`). Here everything is in $t_e$;
+scenes accept $\omega$ in $1/t_e$, $1/t_{cap}$ or $1/(\hat C_mt_e)$ (`scene.py`, `omega_unit`).
 
 **AC periodic state.** In $E_0\cos\omega t$ every field is $\mathrm{Re}(\hat F e^{i\omega t})$ and
 $d/dt\to i\omega$: the full form becomes the static problem with complex conductivities,

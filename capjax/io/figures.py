@@ -3,8 +3,10 @@
 - `shape_figure`: meridians at chosen times mirrored about the axis (the paper's
   line styles: solid black, dashed red, dash-dotted green, ... for later times);
 - `summary_figure`: shapes, D and area change against time, the tensions T_s,
-  T_phi, T_m along the arc length at chosen times, and the pressure inside and
-  outside along the arc length where the dataset has it.
+  T_phi, T_m along the arc length at chosen times, the pressure inside and
+  outside along the arc length where the dataset has it, and the transmembrane
+  potential V_m along the arc length in an electric scene (its amplitude |V_m| in
+  an AC periodic state; the paper's fig:vm, fig:vmrbc b).
 """
 
 from __future__ import annotations
@@ -12,6 +14,8 @@ from __future__ import annotations
 import matplotlib
 
 matplotlib.use("Agg")
+import json  # noqa: E402
+
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -71,10 +75,36 @@ def plot_pressure(ax, ds, i) -> None:
     ax.legend(fontsize=7)
 
 
+def _scene(ds) -> dict:
+    """The nondimensional scene stored with a result ({} if absent or unreadable)."""
+    try:
+        return json.loads(ds.attrs.get("scene", "{}")).get("nondimensional", {}) or {}
+    except (TypeError, ValueError, AttributeError):
+        return {}
+
+
+def time_unit(ds) -> str:
+    """The result's time unit: t_e for an electric scene whose membrane charge is integrated, else t_H."""
+    sc = _scene(ds)
+    return "t_e" if sc.get("Ca_e") is not None and not sc.get("periodic", False) else "t_H"
+
+
+def plot_potential(ax, ds, i) -> None:
+    """V_m / (E_0 a) along the arc length (the amplitude |V_m| in an AC periodic state)."""
+    s = ds["arc_length"].values[i]
+    periodic = bool(_scene(ds).get("periodic", False))
+    ax.plot(s, ds["transmembrane_potential"].values[i], "-k", label="$|V_m|$" if periodic else "$V_m$")
+    ax.axhline(0.0, color="0.8", lw=0.6, zorder=0)
+    ax.set_xlabel("arc length s / a")
+    ax.set_ylabel(("amplitude " if periodic else "") + "$V_m$ / ($E_0$ a)")
+    ax.set_title(f"transmembrane potential, {_label(ds, i)}", fontsize=9)
+    ax.legend(fontsize=7)
+
+
 def plot_history(ax, ds) -> None:
     t = ds["time"].values
     ax.plot(t, ds["deformation"].values, "-k", label="D")
-    ax.set_xlabel(r"t / $t_H$")
+    ax.set_xlabel(f"t / ${time_unit(ds)}$")
     ax.set_ylabel("D")
     ax2 = ax.twinx()
     ax2.plot(t, ds["area_change_percent"].values, "--", color="C1", label="area change")
@@ -96,11 +126,12 @@ def shape_figure(ds, path, times=None, title: str = "") -> None:
 
 
 def summary_figure(ds, path, times=None, title: str = "") -> None:
-    """Shapes and D(t) on top; tensions (and pressures, if present) along the arc length at up to
-    three of `times` (default: spread over the run, the rest shape left out) below."""
+    """Shapes and D(t) on top; tensions (and pressures, V_m, if present) along the arc length at up
+    to three of `times` (default: spread over the run, the rest shape left out) below."""
     idx = time_indices(ds, times, k=3, skip_rest=True)[:3] if times is None else time_indices(ds, times)[:4]
     has_p = "pressure_in" in ds and "pressure_out" in ds
-    rows = 3 if has_p else 2
+    has_v = "transmembrane_potential" in ds
+    rows = 2 + has_p + has_v
     cols = max(2, len(idx))
     fig = plt.figure(figsize=(4.2 * cols, 3.6 * rows))
     grid = fig.add_gridspec(rows, cols)
@@ -110,6 +141,8 @@ def summary_figure(ds, path, times=None, title: str = "") -> None:
         plot_tensions(fig.add_subplot(grid[1, j]), ds, i)
         if has_p:
             plot_pressure(fig.add_subplot(grid[2, j]), ds, i)
+        if has_v:
+            plot_potential(fig.add_subplot(grid[2 + has_p, j]), ds, i)
     if title:
         fig.suptitle(title, fontsize=11)
     fig.tight_layout()

@@ -66,11 +66,15 @@ _SCALES = {
     "E_s/a": ("E_s / a", "Pa", lambda s: s["E_s"] / s["a"]),
     "t_H": ("t_H = mu a / E_s", "s", lambda s: s["t_H"]),
     "a/t_H": ("a / t_H = E_s / mu", "m/s", lambda s: s["a"] / s["t_H"]),
+    "t_e": ("t_e = eps_e eps0 / sigma_e", "s", lambda s: s["t_e"]),
+    "a/t_e": ("a / t_e", "m/s", lambda s: s["a"] / s["t_e"]),
 }
 
 
-def var_attrs(name: str, scales: dict | None = None) -> dict:
+def var_attrs(name: str, scales: dict | None = None, time_unit: str = "t_H") -> dict:
     long_name, scale = VARIABLES.get(name, (name.replace("_", " "), "1"))
+    if time_unit == "t_e":  # a scene with a membrane charge state runs in t_e = eps_e eps0 / sigma_e
+        scale = {"t_H": "t_e", "a/t_H": "a/t_e"}.get(scale, scale)
     desc, si_unit, fn = _SCALES[scale]
     if scale == "percent":
         attrs = {"long_name": long_name, "units": "percent"}
@@ -118,7 +122,8 @@ def _json_safe(v):
     return v
 
 
-def from_columns(times, columns: dict[str, np.ndarray], attrs: dict, scales: dict | None = None) -> xr.Dataset:
+def from_columns(times, columns: dict[str, np.ndarray], attrs: dict, scales: dict | None = None,
+                 time_unit: str = "t_H") -> xr.Dataset:
     """Dataset from per-time columns: dims by shape, attributes from `VARIABLES`."""
     t = np.asarray(times, dtype=np.float64)
     n1 = np.asarray(columns["r"]).shape[1] if "r" in columns else None
@@ -133,8 +138,8 @@ def from_columns(times, columns: dict[str, np.ndarray], attrs: dict, scales: dic
             dims = ("time", "node")
         else:
             dims = ("time",) + tuple(f"{name}_dim{i}" for i in range(1, a.ndim))
-        data[name] = (dims, a, var_attrs(name, scales))
-    coords = {"time": ("time", t, var_attrs("time", scales))}
+        data[name] = (dims, a, var_attrs(name, scales, time_unit))
+    coords = {"time": ("time", t, var_attrs("time", scales, time_unit))}
     if n1 is not None:
         coords["theta"] = ("node", np.pi * np.arange(n1) / (n1 - 1),
                            {"long_name": "material coordinate theta = pi j / N of the nodes", "units": "rad"})
@@ -144,7 +149,8 @@ def from_columns(times, columns: dict[str, np.ndarray], attrs: dict, scales: dic
     return ds
 
 
-def to_dataset(times, snaps, attrs: dict, *, states=None, extra: dict | None = None, scales: dict | None = None) -> xr.Dataset:
+def to_dataset(times, snaps, attrs: dict, *, states=None, extra: dict | None = None, scales: dict | None = None,
+               time_unit: str = "t_H") -> xr.Dataset:
     """Dataset from time-stacked snapshots (every field, generically), optional states and extra columns.
     Non-finite times (padding) are dropped."""
     keep = np.isfinite(np.asarray(times))
@@ -152,7 +158,8 @@ def to_dataset(times, snaps, attrs: dict, *, states=None, extra: dict | None = N
     if states is not None:
         cols.update(state_columns(states, have=cols))
     cols.update(extra or {})
-    return from_columns(np.asarray(times)[keep], {k: np.asarray(v)[keep] for k, v in cols.items()}, attrs, scales)
+    return from_columns(np.asarray(times)[keep], {k: np.asarray(v)[keep] for k, v in cols.items()}, attrs, scales,
+                        time_unit)
 
 
 def columns(ds: xr.Dataset) -> tuple[np.ndarray, dict[str, np.ndarray]]:
