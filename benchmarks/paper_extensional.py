@@ -65,14 +65,14 @@ def concavity(r, y) -> float:
     return float(np.max(y) - y[0])
 
 
-def run_case(rest, C, ca, kappa_b, n, t_end, solver):
+def run_case(rest, C, ca, kappa_b, n, t_end, solver, max_steps=200000):
     r0, y0 = rest
     bending = capjax.Bending(kappa_b) if kappa_b > 0 else None
     model = capjax.CapsuleModel.create(r0, y0, capjax.Skalak.from_young(1.0, C), capjax.Extensional(ca), bending=bending)
     ts = np.linspace(0.0, t_end, 401)[1:]
     t0 = time.perf_counter()
     traj = eqx.filter_jit(simulate)(model, t_end, jnp.asarray(ts), solver=solver, rtol=1e-7, atol=1e-9,
-                                    steady_tol=1e-4 * ca, max_steps=200000)
+                                    steady_tol=1e-4 * ca, max_steps=max_steps)
     traj = jax.block_until_ready(traj)
     wall = time.perf_counter() - t0
     valid = np.isfinite(np.asarray(traj.ts))
@@ -147,10 +147,10 @@ def main(argv=None):
     cache = RESULTS / f"paper_extensional_N{args.n}{'' if args.only in (None, 'discocyte', 'pozrikidis') else '_' + args.only}.json"
     results = {} if args.fresh or not cache.exists() else json.loads(cache.read_text())
 
-    def solve(key, rest, C, ca, kb, t_end, solver="tsit5"):
+    def solve(key, rest, C, ca, kb, t_end, solver="tsit5", max_steps=200000):
         if key in results:
             return results[key]
-        res = run_case(rest, C, ca, kb, args.n, t_end, solver)
+        res = run_case(rest, C, ca, kb, args.n, t_end, solver, max_steps)
         res["solver"] = solver
         results[key] = res
         cache.write_text(json.dumps(results))
@@ -177,7 +177,10 @@ def main(argv=None):
                 # the paper's tables are the largest area change, reached at e t ~ 0.15 (t ~ 5):
                 # t_end = 40 covers it and the approach to steady state; explicit Tsit5 copes with
                 # the stiff C = 50 over that span (the implicit solver's Jacobians cost more here)
-                solve(f"P2|eps={eps:g}|k_s={ks:g}|C={C:g}", rest, C, 1.0 / ks, 0.0, 40.0)
+                # Pozrikidis had no bending; the paper says kappa_b = 1e-3 "for the analyses": run both
+                for kb in (0.0, 1e-3):
+                    solve(f"P2|eps={eps:g}|k_s={ks:g}|C={C:g}" + (f"|kappa_b={kb:g}" if kb else ""), rest, C, 1.0 / ks, kb,
+                          40.0, max_steps=20000)
     write_docs(results, args.n)
 
 
@@ -225,19 +228,21 @@ def write_docs(results, n):
         "",
         "## Oblate spheroids against Pozrikidis (1990), as in the paper's appendix",
         "",
-        "Skalak law at fixed E_s (k_s = E_s/(mu e a) = 3k), kappa_b = 0, lambda = 1.",
+        "Skalak law at fixed E_s (k_s = E_s/(mu e a) = 3k), lambda = 1, t in [0, 40], without bending "
+        "(Pozrikidis) and with the paper's kappa_b = 1e-3.",
         "",
-        "| epsilon | k_s | C | paper area change % | capjax steady % | capjax extreme % | D | N | solver | status | steps | wall (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| epsilon | k_s | C | kappa_b | paper area change % | capjax at t_final % | capjax extreme % | D | N | solver | status | steps | wall (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for eps, ks, table in POZRIKIDIS:
         for C, paper in table.items():
-            key = f"P2|eps={eps:g}|k_s={ks:g}|C={C:g}"
+          for kb in (0.0, 1e-3):
+            key = f"P2|eps={eps:g}|k_s={ks:g}|C={C:g}" + (f"|kappa_b={kb:g}" if kb else "")
             if key not in results:
                 continue
             r = results[key]
             lines.append(
-                f"| {eps:g} | {ks:g} | {C:g} | {paper} | {r['area_change_percent']:+.2f} | "
+                f"| {eps:g} | {ks:g} | {C:g} | {kb:g} | {paper} | {r['area_change_percent']:+.2f} | "
                 f"{r['area_change_extreme_percent']:+.2f} | {r['deformation']:.4f} | {r['n']} | {r.get('solver', 'tsit5')} | "
                 f"{r['status']} | {r['steps']} | {r['wall_s']:.0f} |"
             )

@@ -115,6 +115,11 @@ class CapsuleModel(eqx.Module):
     def n(self) -> int:
         return self.plan.n
 
+    @property
+    def rest_volume(self):
+        """Volume enclosed by the rest shape (conserved by the dynamics)."""
+        return volume(geometry(self.rest.r, self.rest.y))
+
     def initial_state(self) -> State:
         charge = None if self.electric is None else self.electric.initial_charge(self.n)
         return State(r=self.rest.r, y=self.rest.y, charge=charge)

@@ -72,7 +72,7 @@ def integrate_segment(model: CapsuleModel, state: State, t0, t1, dt0, *, solver:
     `dt0` (adaptive solvers; Euler steps by the fixed `dt`). Jit it with the options static
     and `t0, t1, dt0` as arrays: one compile serves every segment."""
     vf = lambda t, y, args: model.vector_field(t, y, args)  # noqa: E731
-    conds = events.make_conditions(vf, steady_tol, pole_gap, spacing_ratio)
+    conds = events.make_conditions(vf, steady_tol, pole_gap, spacing_ratio, volume0=model.rest_volume)
     controller = diffrax.ConstantStepSize() if solver == "euler" else diffrax.PIDController(rtol=rtol, atol=atol)
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(vf), _solver(solver), t0, t1, dt if solver == "euler" else dt0, state,

@@ -30,6 +30,7 @@ def test_volume_conserved_discocyte():
 
 def test_poles_merging_is_a_named_event_with_trajectory_kept():
     # a drop (no elastic resistance) in biaxial compression flattens until its poles meet
+    # (under-resolved at N = 16: its volume drifts by 21 % before they do)
     r, y = capjax.evans_fung(16)
     model = capjax.CapsuleModel.create(r, y, capjax.ConstantTension(0.2), capjax.Extensional(-0.5))
     traj = eqx.filter_jit(simulate)(model, 50.0, jnp.linspace(0.1, 50.0, 20))
@@ -94,3 +95,35 @@ def test_bad_run_controls_are_named():
         simulate(model, 1.0, solver="rk4")
     with pytest.raises(ValueError, match="dt0"):
         simulate(model, 1.0, solver="euler")
+
+
+def test_lost_resolution_is_detected_by_the_spectral_tail():
+    from capjax.integrate import events
+
+    r, y = capjax.sphere(24)
+    conds = events.make_conditions(lambda t, s, a: s, 1e-6, 0.05, 0.05)
+    unresolved = conds[events.REASONS.index(events.RESOLUTION_LOST)]
+    theta = jnp.pi * jnp.arange(25) / 24
+    smooth = capjax.State(r=r, y=y)
+    # a node-scale wrinkle (the k = N - 2 mode) of 1 % amplitude has a top quarter ~1e-2 of the
+    # leading coefficient (above a 0.5 % limit); the sphere's is ~1e-16. The default limit (75 %, a
+    # flat spectrum) is only reached by a shape that has lost resolution outright: the collapsing
+    # drop of the test above reaches 0.62 as its poles merge, and is reported as poles merging
+    wrinkled = capjax.State(r=r * (1 + 0.01 * jnp.cos(22 * theta)), y=y)
+    assert not bool(unresolved(0.0, smooth, None))
+    assert bool(events.make_conditions(lambda t, s, a: s, 1e-6, 0.05, 0.05, resolution_limit=5e-3)[4](0.0, wrinkled, None))
+    assert events.DIAGNOSIS[events.RESOLUTION_LOST]
+
+
+def test_lost_volume_is_a_named_stop():
+    from capjax.integrate import events
+
+    r, y = capjax.sphere(16)
+    v0 = 4.0 * np.pi / 3.0
+    cond = events.make_conditions(lambda t, s, a: s, 1e-6, 0.05, 0.05, volume0=v0)[events.REASONS.index(events.VOLUME_LOST)]
+    # the volume is conserved by the physics; the default limit (50 %) catches only a catastrophic
+    # failure (a buckled membrane without bending collapsed to -100 %, docs/paper_extensional.md);
+    # the under-resolved collapsing drop above (21 %) is still reported as poles merging
+    assert not bool(cond(0.0, capjax.State(r=r * 1.2, y=y), None))  # V = 1.44 V0
+    assert bool(cond(0.0, capjax.State(r=r * 1.25, y=y), None))  # V = 1.56 V0
+    assert "volume" in events.DIAGNOSIS[events.VOLUME_LOST]

@@ -10,11 +10,15 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from ..geometry import meridian, spectral
+
 STEADY = "steady_state"
 POLES_MERGING = "poles_merging"
 MESH_TANGLED = "mesh_tangled"
 NONFINITE = "nonfinite_state"
-REASONS = (STEADY, POLES_MERGING, MESH_TANGLED, NONFINITE)
+RESOLUTION_LOST = "resolution_lost"
+VOLUME_LOST = "volume_lost"
+REASONS = (STEADY, POLES_MERGING, MESH_TANGLED, NONFINITE, RESOLUTION_LOST, VOLUME_LOST)
 
 DIAGNOSIS = {
     STEADY: "reached a steady state (max |dx/dt| below the tolerance)",
@@ -22,14 +26,22 @@ DIAGNOSIS = {
     "the shape past this point is a numerical artefact",
     MESH_TANGLED: "the mesh tangled: node spacing collapsed or a node crossed the axis",
     NONFINITE: "the state became NaN or infinite",
+    RESOLUTION_LOST: "the shape's spectrum stopped decaying (its top quarter above 75 % of the leading coefficient by default, a flat spectrum): "
+    "the membrane wrinkles or buckles below the node spacing (compressive tensions with too little bending "
+    "rigidity) or N is too small; the shape past this point is not resolved: rerun at a larger N or with bending",
+    VOLUME_LOST: "the enclosed volume, conserved by the physics, drifted by more than the limit (50 % by default: only a catastrophic failure): "
+    "the discretisation has failed (an unresolved or unstable shape, e.g. a buckling membrane without bending "
+    "rigidity); rerun at a larger N or with bending",
     "max_steps": "the step size collapsed or the run needs more steps (max_steps reached)",
     "solver_failure": "the solver failed (e.g. the implicit solver's Newton iteration diverged)",
     "end_time": "reached the end time without a steady state",
 }
 
 
-def make_conditions(vector_field, steady_tol: float, pole_gap: float, spacing_ratio: float):
-    """The four event conditions, in the order of `REASONS`."""
+def make_conditions(vector_field, steady_tol: float, pole_gap: float, spacing_ratio: float,
+                    resolution_limit: float = 0.75, volume0=None, volume_limit: float = 0.5):
+    """The event conditions, in the order of `REASONS` (`volume0`: the rest volume; None turns the
+    volume check off)."""
 
     def steady(t, y, args, **kw):
         # every rate, the membrane charge's included, below the tolerance
@@ -46,4 +58,14 @@ def make_conditions(vector_field, steady_tol: float, pole_gap: float, spacing_ra
     def nonfinite(t, y, args, **kw):
         return ~jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in jax.tree.leaves(y)]))
 
-    return [steady, poles, tangled, nonfinite]
+    def unresolved(t, y, args, **kw):
+        # a-posteriori truncation estimate of the shape (`spectral.spectral_tail`): ~1e-4 or less when resolved
+        tail = jnp.maximum(spectral.spectral_tail(y.r, spectral.ODD), spectral.spectral_tail(y.y, spectral.EVEN))
+        return tail > resolution_limit
+
+    def volume_lost(t, y, args, **kw):
+        if volume0 is None:
+            return jnp.array(False)
+        return jnp.abs(meridian.volume(meridian.geometry(y.r, y.y)) / volume0 - 1.0) > volume_limit
+
+    return [steady, poles, tangled, nonfinite, unresolved, volume_lost]

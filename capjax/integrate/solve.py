@@ -98,7 +98,8 @@ def simulate(
     state0 = model.initial_state() if state0 is None else state0
     ts = jnp.asarray([] if saveat is None else saveat, dtype=jnp.float64)
     vf = lambda t, y, args: model.vector_field(t, y, args)  # noqa: E731
-    conds = events.make_conditions(vf, np.inf if steady_tol is None else steady_tol, pole_gap, spacing_ratio)
+    conds = events.make_conditions(vf, np.inf if steady_tol is None else steady_tol, pole_gap, spacing_ratio,
+                                   volume0=model.rest_volume)
     if steady_tol is None:
         conds = [lambda t, y, args, **kw: jnp.array(False)] + conds[1:]
     if solver == "euler":
