@@ -1,0 +1,44 @@
+"""inverse: fit membrane properties (E_s via the capillary number, and the Skalak C) to observed
+capsule shapes by differentiating through the capjax simulation.
+
+    from inverse import observe, fit
+    obs = observe.read_observation("examples/observed_contour_sphere_Ca0.02_C1.csv", sigma_edge=0.02)
+    scene = fit.ExtensionalFlowScene.create("sphere", n=16)
+    result = fit.fit(obs, scene, viscosity=1e-3, strain_rate=100.0)
+    print(result.summary()); result.to_json()
+
+See docs/inverse.md.
+"""
+
+import capjax as _capjax  # noqa: F401  (enables float64)
+
+from . import fit, misfit, observe  # noqa: E402  (the modules; `fit.fit` is the fitting function)
+
+from .fit import (  # noqa: E402
+    ExtensionalFlowScene,
+    FieldScene,
+    FitResult,
+    shape_residuals,
+    small_deformation_start,
+    steady_state,
+)
+from .misfit import ObservedPoints, closest_points, observation_residuals, rms_distance  # noqa: E402
+from .observe import (  # noqa: E402
+    Contour,
+    Observation,
+    contour_from_arrays,
+    meridian_from_contour,
+    read_observation,
+    read_contour,
+    read_contours,
+    synthetic_contour,
+    validate_closed_contour,
+)
+
+__all__ = [
+    "Contour", "ExtensionalFlowScene", "FieldScene", "FitResult", "ObservedPoints", "Observation", "closest_points",
+    "contour_from_arrays", "fit", "meridian_from_contour", "misfit", "observation_residuals", "observe",
+    "read_observation",
+    "read_contour", "read_contours", "rms_distance", "shape_residuals", "small_deformation_start", "steady_state",
+    "synthetic_contour", "validate_closed_contour",
+]

@@ -1,0 +1,695 @@
+r"""Fit membrane properties to an observed steady shape by differentiating through the simulation.
+
+Parameters are fitted in logarithms, $p=(\log Ca_f,\log C)$ for a capsule in uniaxial
+extensional flow (`ExtensionalFlowScene`) or $(\log Ca_e,\log C)$ in an electric field
+(`FieldScene`, same interface). With the viscosity $\mu$ and strain rate $e$ of the
+experiment and the equivalent radius $a$ measured from the observation,
+$E_s=\mu e a/Ca_f$ (and $G=E_s(1+C)/(2(1+2C))$ for the Skalak law).
+
+**Forward model.** `steady_state(scene, theta, method)` returns the steady meridian:
+
+* `"implicit"` (default): `capjax.simulate` to the steady-state event (not differentiated),
+  then Newton on the steady problem $\mathbf f(\mathbf x;\theta)=0$ and the implicit-function
+  derivative $\tilde J\,d\mathbf c/d\theta=-\partial_\theta\mathbf f$ (a `jax.custom_jvp`: forward and
+  reverse mode). The steady problem is singular (pole radii, axial translation, conserved
+  volume, filter-damped modes); `_SpectralGauge` explains the coordinates and the volume
+  border that make it regular. A Moore–Penrose pseudo-inverse of the raw Jacobian is *not*
+  the answer (tried: dD/dCa_f off by a factor 3.6; the Jacobian is far from normal). Newton
+  also converges the slow modes the event leaves behind (at N = 16, Ca_f = 0.02 the slowest
+  relaxation time is about 85 t_H), so the result is a smooth function of theta that central
+  differences can check (they agree to 1e-8). The Newton Jacobian in the shape is taken by
+  central differences (`_central_jacobian`: same accuracy, a fraction of the compile time of
+  `jax.jacfwd` through the kernels); the derivative in theta is exact (`jax.jvp`).
+* `"forward"`: differentiate through the diffrax trajectory in forward mode
+  (`diffrax.ForwardMode`, the natural choice for a Jacobian with two columns).
+* `"reverse"`: through the trajectory in reverse mode (`RecursiveCheckpointAdjoint`).
+
+A forward solve that does not reach a steady state (no steady event: the capsule keeps
+stretching, the poles merge, the mesh tangles, Newton fails) is flagged `ok = False`;
+`fit` then returns a large constant residual there, so Levenberg–Marquardt rejects the
+step and shrinks its trust region instead of crashing.
+
+**Fit.** `fit(obs, scene, ...)` runs `optimistix.LevenbergMarquardt` on the residual vector
+of `inverse.misfit` from one or several starts (`small_deformation_start` for a spherical
+rest shape uses Barthès-Biesel's slope $D=\frac{15}{2}(2+\nu)Ca_f$, $\nu=C/(1+C)$), keeps the best,
+and reports standard errors from $(J^TJ)^{-1}$ (residuals are already divided by $\sigma$),
+their correlation, and warnings when the data cannot separate the parameters.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import math
+import time
+import warnings
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.flatten_util
+import jax.numpy as jnp
+import lineax as lx
+import numpy as np
+import optimistix as optx
+
+import capjax
+from capjax import theory
+from capjax.capsule import CapsuleModel, State
+from capjax.flow.farfield import Extensional, Quiescent
+from capjax.geometry import shapes, spectral
+from capjax.geometry.meridian import geometry, volume
+from capjax.integrate.solve import simulate
+from capjax.membrane.laws import Skalak
+
+from . import misfit as _misfit
+from .observe import Observation
+
+METHODS = ("implicit", "forward", "reverse")
+FAILED_RESIDUAL = 1.0e3  # residual (in noise units) returned where the forward solve failed
+CORRELATION_LIMIT = 0.95
+C_REL_ERROR_LIMIT = 0.5
+
+
+# --------------------------------------------------------------------------------------------
+# scenes
+
+
+class _SceneBase(eqx.Module):
+    """Shared solver controls of a steady scene (nondimensional: a, E_s, t_H = mu a / E_s).
+
+    A scene is a pytree (an `equinox.Module`): its arrays, the rest shape and the capsule
+    model, are traced inputs of a jitted fit, not constants folded into the program."""
+
+    rest_r: jax.Array
+    rest_y: jax.Array
+    base_model: CapsuleModel
+    t1: float = eqx.field(static=True, default=400.0)
+    # the trajectory only has to reach the basin of the steady state: the implicit method
+    # polishes it to a root, so these are loose (tighten them for methods "forward"/"reverse")
+    steady_tol: float | None = eqx.field(static=True, default=1e-4)  # None: run to t1 (fixed horizon)
+    rtol: float = eqx.field(static=True, default=1e-5)
+    atol: float = eqx.field(static=True, default=1e-7)
+    max_steps: int = eqx.field(static=True, default=4000)
+    solver: str = eqx.field(static=True, default="tsit5")
+    newton_steps: int = eqx.field(static=True, default=3)  # Newton iterations polishing the steady state
+    root_tol: float = eqx.field(static=True, default=1e-7)  # largest last Newton update of a converged polish (a)
+    freeze: float = eqx.field(static=True, default=1e-3)  # modes damped below this by the filter are frozen
+    jacobian_step: float = eqx.field(static=True, default=1e-6)  # central-difference step of the steady Jacobian
+
+    names: tuple[str, ...] = eqx.field(static=True, default=())
+    units: tuple[str, ...] = eqx.field(static=True, default=())
+
+    @property
+    def n(self) -> int:
+        return int(self.rest_r.shape[0] - 1)
+
+    def model(self, theta) -> CapsuleModel:
+        """The capsule model at the physical parameters `theta` (in the order of `names`)."""
+        raise NotImplementedError
+
+    def rest_deformation(self) -> float:
+        return float(capjax.deformation(jnp.asarray(self.rest_r), jnp.asarray(self.rest_y)))
+
+
+def _rest_shape(rest, n):
+    if isinstance(rest, str):
+        if rest == "sphere":
+            return shapes.sphere(n)
+        if rest in ("discocyte", "evans_fung"):
+            return shapes.evans_fung(n)
+        raise ValueError(f"rest: 'sphere', 'discocyte', ('p2', epsilon) or (r, y) arrays, got {rest!r}")
+    if isinstance(rest, Observation):
+        return rest.nodes(n)
+    if isinstance(rest, tuple) and len(rest) == 2 and isinstance(rest[0], str):
+        if rest[0] != "p2":
+            raise ValueError(f"rest: unknown shape {rest[0]!r}")
+        return shapes.legendre_p2(n, float(rest[1]))
+    r, y = rest
+    r, y, _ = shapes.from_contour(np.asarray(r), np.asarray(y), n, unit_volume=True)
+    return r, y
+
+
+class ExtensionalFlowScene(_SceneBase):
+    r"""Skalak capsule in uniaxial extensional flow, parameters $\theta=(Ca_f, C)$ ($E_s$ = 1)."""
+
+    names: tuple[str, ...] = eqx.field(static=True, default=("Ca_f", "C"))
+    units: tuple[str, ...] = eqx.field(static=True, default=("mu e a / E_s", "1"))
+
+    @classmethod
+    def create(cls, rest="sphere", n: int = 16, viscosity_ratio: float = 1.0, bending=None,
+               **controls) -> "ExtensionalFlowScene":
+        """`rest`: 'sphere', 'discocyte', ('p2', epsilon), an `Observation` or (r, y) arrays;
+        `controls`: the solver fields of the scene (t1, steady_tol, rtol, ...)."""
+        r, y = _rest_shape(rest, n)
+        model = CapsuleModel.create(r, y, Skalak.from_young(1.0, 1.0), Extensional(0.01), bending,
+                                    viscosity_ratio=viscosity_ratio)
+        return cls(rest_r=jnp.asarray(r), rest_y=jnp.asarray(y), base_model=model, **controls)
+
+    def model(self, theta) -> CapsuleModel:
+        ca, c = theta[0], theta[1]
+        law = Skalak.from_young(1.0, c)
+        return eqx.tree_at(lambda m: (m.law, m.farfield), self.base_model, (law, Extensional(ca)))
+
+
+class FieldScene(_SceneBase):
+    r"""Skalak capsule in a uniform electric field, parameters $\theta=(Ca_e, C)$: the same
+    interface as `ExtensionalFlowScene`, a drop-in for `steady_state` and `fit`.
+
+    `electric` is a `capjax.electrostatics.applied.ElectricField` whose capillary number is
+    replaced by the fitted one. With `periodic=True` (the paper's RBC procedure: no charge
+    state, cycle-averaged traction) the steady state is a root of the shape's vector field;
+    with a charge state the charge is part of the root (and of the Newton unknowns)."""
+
+    names: tuple[str, ...] = eqx.field(static=True, default=("Ca_e", "C"))
+    units: tuple[str, ...] = eqx.field(static=True, default=("eps_e eps0 a E0^2 / E_s", "1"))
+
+    @classmethod
+    def create(cls, electric, rest="discocyte", n: int = 16, viscosity_ratio: float = 1.0, bending=None,
+               kinematic_factor: float = 1.0, **controls) -> "FieldScene":
+        r, y = _rest_shape(rest, n)
+        model = CapsuleModel.create(r, y, Skalak.from_young(1.0, 1.0), Quiescent(), bending,
+                                    viscosity_ratio=viscosity_ratio, kinematic_factor=kinematic_factor,
+                                    electric=electric)
+        return cls(rest_r=jnp.asarray(r), rest_y=jnp.asarray(y), base_model=model, **controls)
+
+    def model(self, theta) -> CapsuleModel:
+        ca, c = theta[0], theta[1]
+        law = Skalak.from_young(1.0, c)
+        return eqx.tree_at(lambda m: (m.law, m.electric.capillary), self.base_model, (law, ca))
+
+
+# --------------------------------------------------------------------------------------------
+# steady states
+
+
+class Steady(eqx.Module):
+    """A steady meridian, whether it is trustworthy, and what it cost."""
+
+    r: jax.Array
+    y: jax.Array
+    ok: jax.Array
+    t_final: jax.Array
+    num_steps: jax.Array
+    residual: jax.Array  # max |dx/dt|: at the returned state (trajectory methods), before the last Newton update
+    newton_update: jax.Array  # size of the last Newton update (inf: not polished)
+
+
+class _SpectralGauge(eqx.Module):
+    r"""Coordinates of the steady problem in which it is well posed.
+
+    The steady problem $\mathbf f(\mathbf x)=0$ of a capsule is singular in three ways:
+    (i) the pole radii have identically zero rates; (ii) an axial translation is an exact
+    null direction (the vector field removes the centroid velocity); (iii) the volume is
+    conserved by the flow, so $\nabla V\cdot\mathbf f\equiv0$: a left null vector, with a
+    family of steady states parametrised by the volume; and (iv) the velocity filter damps
+    the top modes to round-off, which makes them near-null (eigenvalues ~1e-7 of both signs).
+    A Moore–Penrose pseudo-inverse does not give the trajectory's limit here (the Jacobian is
+    far from normal: it was off by a factor 3.6 in dD/dCa_f), so instead the unknowns are the
+    sine (r) and cosine (y) coefficients of the meridian without the pole values, without
+    the uniform axial shift (cosine mode 0) and without the modes the filter damps below
+    `freeze` (left where the time integration left them: it never moves them either), and
+    the volume is pinned by a bordering term: with $\hat{\mathbf w}$ the left singular vector
+    of the smallest singular value of the reduced Jacobian,
+    $\tilde{\mathbf f}=\mathbf f+s_1(V-V_0)\hat{\mathbf w}$, whose root is the steady state of volume
+    $V_0$ and whose Jacobian is regular. The charge state of an electric scene, if any, is
+    appended as nodal unknowns."""
+
+    b: jax.Array  # interior r nodes -> sine coefficients k = 1..n-1
+    b_inv: jax.Array
+    a: jax.Array  # y nodes -> cosine coefficients k = 0..n
+    a_inv: jax.Array
+    keep_r: tuple[int, ...] = eqx.field(static=True)
+    keep_y: tuple[int, ...] = eqx.field(static=True)
+
+    @classmethod
+    def create(cls, n: int, filtered: bool, freeze: float) -> "_SpectralGauge":
+        b = spectral.odd_coefficients_matrix(n)[:, 1:-1]
+        a = spectral.even_coefficients_matrix(n)
+        kr, ky = np.arange(1, n), np.arange(0, n + 1)
+        # the exponential filter of `spectral.lowpass` (strength 36, order 16)
+        damp = (lambda k: np.exp(-36.0 * (k / n) ** 16)) if filtered else (lambda k: np.ones_like(k, dtype=float))
+        keep_r = tuple(int(i) for i in np.nonzero(damp(kr) >= freeze)[0])
+        keep_y = tuple(int(i) for i in np.nonzero((damp(ky) >= freeze) & (ky > 0))[0])
+        return cls(jnp.asarray(b), jnp.asarray(np.linalg.inv(b)), jnp.asarray(a), jnp.asarray(np.linalg.inv(a)),
+                   keep_r, keep_y)
+
+    def coefficients(self, state: State):
+        return self.b @ state.r[1:-1], self.a @ state.y
+
+    def unknowns(self, state: State):
+        cr, cy = self.coefficients(state)
+        q = jax.flatten_util.ravel_pytree(state.charge)[0]
+        return jnp.concatenate([cr[np.asarray(self.keep_r)], cy[np.asarray(self.keep_y)], q])
+
+    def state(self, c, reference: State) -> State:
+        cr, cy = self.coefficients(reference)
+        k1, k2 = len(self.keep_r), len(self.keep_r) + len(self.keep_y)
+        cr = cr.at[np.asarray(self.keep_r)].set(c[:k1])
+        cy = cy.at[np.asarray(self.keep_y)].set(c[k1:k2])
+        q_flat, unravel = jax.flatten_util.ravel_pytree(reference.charge)
+        z = jnp.zeros(1, dtype=c.dtype)
+        return State(r=jnp.concatenate([z, self.b_inv @ cr, z]), y=self.a_inv @ cy,
+                     charge=unravel(c[k2:]) if q_flat.size else reference.charge)
+
+    def rates(self, rate: State):
+        """The vector field in the same coordinates (the equations of the steady problem)."""
+        return self.unknowns(rate)
+
+
+def _reached(scene: _SceneBase, traj) -> jax.Array:
+    """Did the trajectory end where it should: at the steady-state event, or, with
+    `steady_tol=None` (a fixed horizon, e.g. for gradient checks), at t1 without a failure event?"""
+    if scene.steady_tol is None:
+        return (traj.result == diffrax.RESULTS.successful) & ~jnp.any(traj.event_mask)
+    return traj.event_mask[0]
+
+
+def _max_rate(model: CapsuleModel, state: State):
+    v = model.vector_field(0.0, state)
+    return jnp.max(jnp.stack([jnp.max(jnp.abs(a)) for a in jax.tree.leaves(v)]))
+
+
+def _steady_problem(scene: _SceneBase, x0: State):
+    gauge = _SpectralGauge.create(scene.n, scene.base_model.filter_velocity, scene.freeze)
+    v0 = volume(geometry(scene.base_model.rest.r, scene.base_model.rest.y))
+
+    def rate(c, th):
+        return gauge.rates(scene.model(th).vector_field(0.0, gauge.state(c, x0)))
+
+    def vol(c):
+        x = gauge.state(c, x0)
+        return volume(geometry(x.r, x.y)) - v0
+
+    return gauge, rate, vol
+
+
+def _central_jacobian(f, c, h):
+    r"""$\partial f/\partial c$ by central differences, all $2m$ evaluations in one `vmap`.
+
+    Exact-derivative Jacobians (`jax.jacfwd`) of the boundary-integral vector field cost
+    15-20 s of compilation each (the kernels' derivatives in the geometry); with unknowns
+    of size O(1) (a) and h = 1e-6 the truncation error is O(h^2) ~ 1e-12 and the round-off
+    O(eps/h) ~ 1e-10, far below what the Newton step or the implicit derivative needs
+    (tests/test_inverse.py checks the derivative against central differences of the whole
+    steady solve). The derivative in theta stays exact (`jax.jvp`)."""
+    m = c.size
+    e = h * jnp.eye(m, dtype=c.dtype)
+    fs = jax.vmap(f)(jnp.concatenate([c[None, :] + e, c[None, :] - e, c[None, :]]))
+    return ((fs[:m] - fs[m:2 * m]) / (2.0 * h)).T, fs[-1]
+
+
+def _newton(theta, x0: State, scene: _SceneBase):
+    """Newton on the bordered steady problem from the trajectory's state `x0`.
+
+    One traced Jacobian (inside the loop) serves every iteration; the border vector comes
+    from the SVD of the first. Returns the root, the bordered Jacobian at the last iterate,
+    the border (w, s1) and the size of the last update."""
+    gauge, rate, vol = _steady_problem(scene, x0)
+    c0 = gauge.unknowns(x0)
+    m = c0.size
+
+    def body(i, carry):
+        c, w, s1, _, _ = carry
+        jr, f = _central_jacobian(lambda cc: rate(cc, theta), c, scene.jacobian_step)
+        u, sv, _ = jnp.linalg.svd(jr)
+        w = jnp.where(i == 0, u[:, -1], w)
+        s1 = jnp.where(i == 0, sv[0], s1)
+        v, dv = jax.value_and_grad(vol)(c)
+        jb = jr + s1 * jnp.outer(w, dv)
+        dc = jnp.linalg.solve(jb, -(f + s1 * v * w))
+        return c + dc, w, s1, jb, jnp.stack([jnp.max(jnp.abs(dc)), jnp.max(jnp.abs(f))])
+
+    init = (c0, jnp.zeros(m), jnp.asarray(1.0), jnp.eye(m), jnp.full(2, jnp.inf))
+    c, w, s1, jb, info = jax.lax.fori_loop(0, scene.newton_steps, body, init)
+    return c, jb, w, s1, info
+
+
+@jax.custom_jvp
+def _steady_root(theta, x0, scene):
+    c, _, _, _, info = _newton(theta, x0, scene)
+    return c, info
+
+
+@_steady_root.defjvp
+def _steady_root_jvp(primals, tangents):
+    r"""Implicit function theorem on the bordered problem: $\tilde J\,\dot c=-\partial_\theta\tilde f\,\dot\theta$.
+    (x0 and the scene are constants: the trajectory is not differentiated.)"""
+    theta, x0, scene = primals
+    dtheta = tangents[0]
+    c, jb, w, s1, info = _newton(theta, x0, scene)
+    _, rate, vol = _steady_problem(scene, x0)
+    _, f_dot = jax.jvp(lambda th: rate(c, th), (theta,), (dtheta,))
+    dc = jnp.linalg.solve(jb, -f_dot)
+    return (c, info), (dc, jnp.zeros_like(info))
+
+
+def _polish(scene: _SceneBase, x0: State, theta):
+    """Newton from the trajectory's steady state on the well-posed steady problem
+    (`_SpectralGauge`), differentiable in theta by the implicit function theorem."""
+    gauge = _SpectralGauge.create(scene.n, scene.base_model.filter_velocity, scene.freeze)
+    c, info = _steady_root(theta, x0, scene)
+    return gauge.state(c, x0), info
+
+
+def _no_polish(x0: State, theta):
+    return x0, jnp.full(2, jnp.inf)
+
+
+def steady_state(scene: _SceneBase, theta, method: str = "implicit") -> Steady:
+    """The steady shape at physical parameters `theta`, differentiable in `theta` by `method`."""
+    if method not in METHODS:
+        raise ValueError(f"method: must be one of {METHODS}, got {method!r}")
+    theta = jnp.asarray(theta, dtype=jnp.float64)
+    kw = dict(solver=scene.solver, rtol=scene.rtol, atol=scene.atol, max_steps=scene.max_steps,
+              steady_tol=scene.steady_tol)
+    if method == "implicit":
+        model0 = scene.model(jax.lax.stop_gradient(theta))
+        traj = simulate(model0, scene.t1, None, **kw)
+        xt = jax.lax.stop_gradient(traj.state_final)
+        finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in jax.tree.leaves(xt)]))
+        reached = _reached(scene, traj) & finite
+        # a failed solve is not polished: the rest state stands in (finite), and ok is False
+        x0 = jax.tree.map(lambda a, b: jnp.where(reached, a, b), xt, model0.initial_state())
+        state, info = jax.lax.cond(reached, functools.partial(_polish, scene), _no_polish, x0, theta)
+        # the last Newton update and the residual of the steady problem before it
+        newton_update, res = jax.lax.stop_gradient(info[0]), jax.lax.stop_gradient(info[1])
+        ok = reached & (newton_update < scene.root_tol)
+    else:
+        adjoint = diffrax.ForwardMode() if method == "forward" else diffrax.RecursiveCheckpointAdjoint()
+        traj = simulate(scene.model(theta), scene.t1, None, adjoint=adjoint, **kw)
+        state = traj.state_final
+        res = _max_rate(scene.model(jax.lax.stop_gradient(theta)), jax.lax.stop_gradient(state))
+        ok = _reached(scene, traj)
+        newton_update = jnp.asarray(jnp.inf)
+    finite = jnp.all(jnp.isfinite(state.r)) & jnp.all(jnp.isfinite(state.y))
+    return Steady(r=state.r, y=state.y, ok=ok & finite, t_final=traj.t_final, num_steps=traj.num_steps, residual=res,
+                  newton_update=newton_update)
+
+
+def shape_residuals(scene: _SceneBase, obs, theta, method: str = "implicit"):
+    """(residual vector, Steady) of the steady shape at `theta` against `obs` (an `Observation`
+    or `misfit.ObservedPoints`); a failed solve gives
+    the constant `FAILED_RESIDUAL` (zero derivative), so an optimiser rejects the step."""
+    st = steady_state(scene, theta, method)
+    r = jnp.where(st.ok, st.r, jnp.asarray(scene.rest_r))
+    y = jnp.where(st.ok, st.y, jnp.asarray(scene.rest_y))
+    rho = _misfit.observation_residuals(r, y, obs)
+    rho = jnp.where(st.ok & jnp.all(jnp.isfinite(rho)), rho, FAILED_RESIDUAL)
+    return rho, st
+
+
+# --------------------------------------------------------------------------------------------
+# results
+
+
+@dataclasses.dataclass
+class FitResult:
+    """Estimates with standard errors; nondimensional groups and, given mu and e, E_s and G."""
+
+    names: tuple[str, ...]
+    values: dict[str, float]
+    rel_stderr: dict[str, float]  # standard error of log(value) = relative standard error
+    correlation: list[list[float]]  # of the free log-parameters, in the order of `free`
+    free: tuple[str, ...]
+    chi2: float
+    n_points: int
+    reduced_chi2: float
+    rms_distance_um: float
+    success: bool
+    message: str
+    n_steps: int
+    wall_s: float
+    n_nodes: int
+    method: str
+    start: dict[str, float]
+    physical: dict[str, dict[str, float | str]] = dataclasses.field(default_factory=dict)
+    warnings: list[str] = dataclasses.field(default_factory=list)
+    starts_tried: list[dict] = dataclasses.field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        units = {"Ca_f": "1 (mu e a / E_s)", "Ca_e": "1 (eps_e eps0 a E0^2 / E_s)", "C": "1"}
+        params = {k: {"value": v, "rel_stderr": self.rel_stderr.get(k), "units": units.get(k, "1"),
+                      "fitted": k in self.free} for k, v in self.values.items()}
+        d = dataclasses.asdict(self)
+        d["parameters"] = params
+        for k in ("values", "rel_stderr"):
+            d.pop(k)
+        d["units"] = {"rms_distance_um": "um", "wall_s": "s", "physical": "see each entry"}
+        return d
+
+    def to_json(self, **kw) -> str:
+        def clean(o):
+            if isinstance(o, float) and not math.isfinite(o):
+                return None
+            if isinstance(o, dict):
+                return {k: clean(v) for k, v in o.items()}
+            if isinstance(o, (list, tuple)):
+                return [clean(v) for v in o]
+            return o
+
+        return json.dumps(clean(self.to_dict()), indent=kw.pop("indent", 2), **kw)
+
+    def summary(self) -> str:
+        lines = [f"fit of {', '.join(self.free)} ({'converged' if self.success else 'NOT converged'}: {self.message}); "
+                 f"chi2/(M-k) = {self.reduced_chi2:.3g} with M = {self.n_points}, rms distance "
+                 f"{self.rms_distance_um:.3g} um, {self.n_steps} LM steps, {self.wall_s:.1f} s"]
+        for k, v in self.values.items():
+            se = self.rel_stderr.get(k)
+            lines.append(f"  {k} = {v:.5g}" + (f" +/- {100 * se:.2g} %" if se is not None else " (fixed)"))
+        for k, q in self.physical.items():
+            lines.append(f"  {k} = {q['value']:.4g} {q['units']} +/- {100 * q['rel_stderr']:.2g} %")
+        lines += [f"  warning: {w}" for w in self.warnings]
+        return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------------
+# starts
+
+
+def small_deformation_start(obs: Observation, scene: _SceneBase, C: float = 1.0) -> dict[str, float]:
+    r"""Start from the first-order theory of a spherical capsule (Barthès-Biesel & Rallison 1981):
+    $D=\frac{15}{2}(2+\nu)Ca_f$ with $\nu=C/(1+C)$, using the observed minus the rest deformation.
+    For an electric scene, $D=\frac{9}{64}(5+\nu)Ca_e$ (`theory.capsule_dc_steady_deformation_slope`)."""
+    nu = float(theory.skalak_poisson(C))
+    dd = abs(obs.deformation() - scene.rest_deformation())
+    slope = 7.5 * (2.0 + nu) if scene.names[0] == "Ca_f" else theory.capsule_dc_steady_deformation_slope(nu)
+    sign = 1.0
+    if scene.names[0] == "Ca_f" and obs.deformation() < scene.rest_deformation():
+        sign = -1.0  # biaxial compression
+    return {scene.names[0]: sign * max(dd, 1e-3) / slope, scene.names[1]: C}
+
+
+# --------------------------------------------------------------------------------------------
+# the fit
+
+
+def _physical(values, rel, free, names, obs, viscosity, strain_rate, cov, idx):
+    out = {}
+    if viscosity is None or strain_rate is None or names[0] != "Ca_f":
+        return out
+    a = obs.radius_um * 1e-6
+    ca, c = values["Ca_f"], values["C"]
+    es = viscosity * strain_rate * a / ca  # N/m
+    se_ca = rel.get("Ca_f", 0.0) or 0.0
+    out["E_s"] = {"value": es * 1e6, "units": "uN/m", "rel_stderr": se_ca}
+    g = es * (1.0 + c) / (2.0 * (1.0 + 2.0 * c))
+    # log G = log E_s + log(1+C) - log(1+2C): gradient in (log Ca, log C)
+    dlc = c / (1.0 + c) - 2.0 * c / (1.0 + 2.0 * c)
+    grad = {"Ca_f": -1.0, "C": dlc}
+    gv = np.array([grad[k] for k in free])
+    var = float(gv @ cov @ gv) if cov is not None and cov.size else 0.0
+    out["G"] = {"value": g * 1e6, "units": "uN/m", "rel_stderr": math.sqrt(max(var, 0.0))}
+    out["a"] = {"value": obs.radius_um, "units": "um", "rel_stderr": 0.0}
+    return out
+
+
+@functools.lru_cache(maxsize=None)
+def _lm_runner(method: str, idx: tuple[int, ...], max_steps: int, rtol: float, atol: float):
+    """The compiled Levenberg–Marquardt solve (one per method and set of free parameters; jit
+    then caches per scene structure and observation size)."""
+
+    def fn(p, args):
+        sc, fixed_theta, data = args
+        rho, st = shape_residuals(sc, data, fixed_theta.at[jnp.asarray(idx)].set(jnp.exp(p)), method)
+        return rho, st.ok
+
+    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+
+    @eqx.filter_jit
+    def run(p0, args):
+        sol = optx.least_squares(fn, solver, p0, args, has_aux=True, max_steps=max_steps, throw=False,
+                                 options={"jac": "bwd" if method == "reverse" else "fwd"})
+        # residuals, Jacobian and ok flag at the accepted iterate, as the solver holds them
+        info = sol.state.f_info
+        return sol.value, sol.result, sol.stats["num_steps"], info.residual, sol.state.aux, info.jac.as_matrix()
+
+    return run
+
+
+def fit(obs: Observation, scene: _SceneBase, *, starts: list[dict] | None = None, free: tuple[str, ...] | None = None,
+        method: str = "implicit", max_steps: int = 40, rtol: float = 1e-4, atol: float = 1e-4,
+        viscosity: float | None = None, strain_rate: float | None = None,
+        scale_by_residuals: bool = False) -> FitResult:
+    """Levenberg–Marquardt fit of the steady shape of `scene` to `obs`.
+
+    - `starts`: list of dicts {name: value} (physical values; missing names default to the
+      small-deformation start); the fit with the smallest chi2 is kept. Default: one
+      small-deformation start at C = 1.
+    - `free`: names fitted (others fixed at their start value). Default: all.
+    - `method`: derivative of the steady state, see `steady_state`.
+    - `viscosity` (Pa s) and `strain_rate` (1/s): give E_s and G in physical units.
+    - `scale_by_residuals`: multiply the covariance by chi2/(M-k), i.e. estimate sigma
+      from the residuals instead of trusting sigma_edge."""
+    names = scene.names
+    free = tuple(names) if free is None else tuple(free)
+    for k in free:
+        if k not in names:
+            raise ValueError(f"free: unknown parameter {k!r}; this scene has {names}")
+    if not free:
+        raise ValueError("free: nothing to fit")
+    if starts is None:
+        starts = [small_deformation_start(obs, scene)]
+    base = small_deformation_start(obs, scene)
+    starts = [{**base, **s} for s in starts]
+    for s in starts:
+        for k, v in s.items():
+            if k not in names:
+                raise ValueError(f"starts: unknown parameter {k!r}")
+            if k in free and not (np.isfinite(v) and v > 0):
+                raise ValueError(f"starts: {k} must be positive (fitted in logarithm), got {v!r}")
+    idx = tuple(names.index(k) for k in free)
+    data = _misfit.ObservedPoints.of(obs)
+    run = _lm_runner(method, idx, int(max_steps), float(rtol), float(atol))
+
+    def theta_of(p, fixed_theta):
+        return fixed_theta.at[jnp.asarray(idx)].set(jnp.exp(p))
+
+    tried = []
+    best = None
+    t0 = time.perf_counter()
+    for s in starts:
+        fixed_theta = jnp.asarray([float(s[k]) for k in names])
+        p0 = jnp.log(jnp.asarray([float(s[k]) for k in free]))
+        p, result, nsteps, rho, ok, jac = jax.block_until_ready(run(p0, (scene, fixed_theta, data)))
+        chi2 = float(jnp.sum(rho**2)) if bool(ok) else math.inf
+        rec = {"start": {k: float(v) for k, v in s.items()}, "chi2": chi2, "steps": int(nsteps),
+               "message": _result_message(result), "ok": bool(ok)}
+        tried.append(rec)
+        if best is None or chi2 < best[0]:
+            best = (chi2, s, fixed_theta, p, result, nsteps, rho, ok, jac)
+    wall = time.perf_counter() - t0
+    chi2, s, fixed_theta, p, result, nsteps, rho, ok, jac = best
+    theta = np.asarray(theta_of(p, fixed_theta))
+    values = {k: float(theta[i]) for i, k in enumerate(names)}
+    m, k = int(rho.size), len(free)
+    red = chi2 / max(m - k, 1)
+    jac = np.asarray(jac)
+    warn = []
+    cov = None
+    rel: dict[str, float] = {}
+    corr = [[math.nan] * k for _ in range(k)]
+    if bool(ok):
+        jtj = jac.T @ jac
+        try:
+            cov = np.linalg.inv(jtj)
+        except np.linalg.LinAlgError:
+            cov = np.linalg.pinv(jtj)
+            warn.append("J^T J is singular: the parameters are not identifiable from this data")
+        if scale_by_residuals:
+            cov = cov * red
+        sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        rel = {name: float(sd[i]) for i, name in enumerate(free)}
+        cm = cov / np.outer(sd, sd)
+        corr = cm.tolist()
+        if k == 2 and abs(cm[0, 1]) > CORRELATION_LIMIT:
+            warn.append(f"{free[0]} and {free[1]} are correlated (rho = {cm[0, 1]:+.3f} > {CORRELATION_LIMIT}): "
+                        "the data cannot tell them apart; consider fixing one")
+        cname = names[1]
+        if cname in rel and rel[cname] > C_REL_ERROR_LIMIT:
+            warn.append(f"{cname} is not identifiable from this data (relative standard error "
+                        f"{100 * rel[cname]:.0f} % > {100 * C_REL_ERROR_LIMIT:.0f} %)")
+        if not scale_by_residuals and (red > 3.0 or red < 0.2):
+            warn.append(f"chi2/(M-k) = {red:.3g}: the noise model (sigma_edge = {obs.sigma_edge_um:g} um) does not "
+                        "match the residuals; standard errors are unreliable (try scale_by_residuals=True)")
+    else:
+        warn.append("the forward solve failed at the final parameters (no steady state); no estimate")
+    success = bool(ok) and result == optx.RESULTS.successful
+    if not success and bool(ok):
+        warn.append(f"Levenberg–Marquardt did not converge: {_result_message(result)}")
+    for w in warn:
+        warnings.warn(w, stacklevel=2)
+    phys = _physical(values, rel, free, names, obs, viscosity, strain_rate, cov, idx) if bool(ok) else {}
+    return FitResult(names=tuple(names), values=values, rel_stderr=rel, correlation=corr, free=free, chi2=chi2,
+                     n_points=m, reduced_chi2=red, rms_distance_um=float(np.sqrt(chi2 / m) * obs.sigma * obs.radius_um)
+                     if bool(ok) else math.nan, success=success, message=_result_message(result),
+                     n_steps=int(nsteps), wall_s=wall, n_nodes=scene.n, method=method,
+                     start={kk: float(v) for kk, v in s.items()}, physical=phys, warnings=warn, starts_tried=tried)
+
+
+def _result_message(result) -> str:
+    if result == optx.RESULTS.successful:
+        return "converged"
+    for name in ("max_steps_reached", "nonlinear_max_steps_reached", "nonlinear_divergence"):
+        if hasattr(optx.RESULTS, name) and result == getattr(optx.RESULTS, name):
+            return name.replace("_", " ")
+    return "failed"
+
+
+# --------------------------------------------------------------------------------------------
+# costs of the derivatives
+
+
+def gradient_costs(n: int = 16, ca: float = 0.02, C: float = 1.0, repeats: int = 2) -> dict[str, dict[str, float]]:
+    """Wall time (compiled) of a forward steady solve and of the 2-column Jacobian of the misfit
+    residuals by each `method` (forward-mode jacfwd, reverse-mode jacrev, implicit), plus the
+    compile times. Run `python -m inverse.fit`."""
+    from .observe import meridian_from_contour, contour_from_arrays, synthetic_contour
+
+    scene = ExtensionalFlowScene.create("sphere", n)
+    th = jnp.asarray([ca, C])
+    st = steady_state(scene, th * jnp.asarray([1.1, 1.0]))
+    x, y = synthetic_contour(np.asarray(st.r), np.asarray(st.y), 120, noise_um=0.0)
+    obs = meridian_from_contour(contour_from_arrays(x, y, "um"), 0.02)
+    p = jnp.log(th)
+    out = {}
+
+    @eqx.filter_jit
+    def forward_only(p, scene):
+        model = scene.model(jnp.exp(p))
+        tr = simulate(model, scene.t1, None, solver=scene.solver, rtol=scene.rtol, atol=scene.atol,
+                      max_steps=scene.max_steps, steady_tol=scene.steady_tol)
+        return _misfit.observation_residuals(tr.state_final.r, tr.state_final.y, obs), tr.num_steps
+
+    cases = {"forward solve (no derivative)": forward_only}
+    for m in METHODS:
+        def jac(p, scene, m=m):
+            f = lambda q: shape_residuals(scene, obs, jnp.exp(q), m)[0]  # noqa: E731
+            return (jax.jacrev if m == "reverse" else jax.jacfwd)(f)(p)
+        cases[f"jacobian, {m}"] = eqx.filter_jit(jac)
+    for name, f in cases.items():
+        t0 = time.perf_counter()
+        val = jax.block_until_ready(f(p, scene))
+        first = time.perf_counter() - t0
+        ts = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            val = jax.block_until_ready(f(p, scene))
+            ts.append(time.perf_counter() - t0)
+        out[name] = {"compile_and_first_s": first, "run_s": min(ts),
+                     "value": np.asarray(val[0] if isinstance(val, tuple) else val).tolist()}
+    return out
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import sys
+
+    n = int(sys.argv[1]) if len(sys.argv) > 1 else 16
+    res = gradient_costs(n)
+    for k, v in res.items():
+        print(f"{k:34s} compile+first {v['compile_and_first_s']:7.2f} s   run {v['run_s']:7.3f} s")
+    jf = np.asarray(res["jacobian, forward"]["value"])
+    for k in ("jacobian, reverse", "jacobian, implicit"):
+        j = np.asarray(res[k]["value"])
+        print(f"{k}: max |J - J_forward| / max |J_forward| = {np.abs(j - jf).max() / np.abs(jf).max():.2e}")

@@ -1,0 +1,335 @@
+"""inverse/: observed contours, the misfit, gradients of the steady shape, and the fit.
+
+Fast tests need no simulation (contour input, validation messages, the misfit's independence
+of sampling, its gradient). Tests that compile the forward solve and its derivatives take
+30-90 s on two shared cores (compilation dominates) and are marked slow."""
+
+import io
+import warnings
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import capjax
+from capjax.integrate.solve import simulate
+from inverse import fit as F
+from inverse import misfit as M
+from inverse import observe as O
+
+# ---------------------------------------------------------------------------------------------
+# helpers
+
+
+def _p2_meridian(n, eps=-0.3):
+    return capjax.legendre_p2(n, eps)
+
+
+def _exp_meridian(n, eps):
+    """r = R sin, y = R cos with R = exp(eps P2(cos theta)): an infinite (geometrically decaying)
+    spectrum, unlike P2 or Evans-Fung, which the nodes represent exactly."""
+    th = np.pi * np.arange(n + 1) / n
+    rad = np.exp(eps * 0.5 * (3 * np.cos(th) ** 2 - 1))
+    return rad * np.sin(th), rad * np.cos(th)
+
+
+def _ellipse(n=64, a=5.0, b=3.0, angle=0.0, centre=(1.0, 2.0)):
+    t = 2 * np.pi * np.arange(n) / n
+    x, y = a * np.cos(t), b * np.sin(t)
+    c, s = np.cos(angle), np.sin(angle)
+    return centre[0] + c * x - s * y, centre[1] + s * x + c * y
+
+
+def _c_shape(n_arc=60):
+    """A thick C (outer radius 2.5, inner 1.5, opening to the right): not star-shaped."""
+    t = np.linspace(np.pi / 4, 7 * np.pi / 4, n_arc)
+    cap = np.linspace(0, np.pi, 8)[1:-1]
+    outer = np.stack([2.5 * np.cos(t), 2.5 * np.sin(t)], 1)
+    inner = np.stack([1.5 * np.cos(t[::-1]), 1.5 * np.sin(t[::-1])], 1)
+    e1 = 2.0 * np.array([np.cos(t[-1]), np.sin(t[-1])])
+    cap1 = e1 + 0.5 * np.stack([np.cos(t[-1] + cap), np.sin(t[-1] + cap)], 1)
+    e0 = 2.0 * np.array([np.cos(t[0]), np.sin(t[0])])
+    cap0 = e0 + 0.5 * np.stack([np.cos(t[0] + np.pi + cap), np.sin(t[0] + np.pi + cap)], 1)
+    p = np.concatenate([outer, cap1, inner, cap0])
+    return p[:, 0], p[:, 1]
+
+
+# ---------------------------------------------------------------------------------------------
+# observations
+
+
+def test_contour_to_meridian_recovers_shape_axis_centre_and_radius():
+    # the P2 (eps = -0.3, oblate) shape traced as a side view with its axis at 35 degrees, in µm
+    r, y = _p2_meridian(32)
+    x, yy = O.synthetic_contour(r, y, 200, radius_um=4.0, angle_deg=35.0, centre_um=(10.0, -3.0))
+    obs = O.meridian_from_contour(O.contour_from_arrays(x, yy, "um"), sigma_edge=0.02, axis="minor")
+    assert abs(obs.radius_um - 4.0) < 1e-4 * 4.0  # unit volume shape scaled by 4 µm
+    assert abs(((obs.axis_angle_deg - 35.0 + 90.0) % 180.0) - 90.0) < 1e-6
+    np.testing.assert_allclose(obs.centre_um, (10.0, -3.0), atol=1e-6)
+    assert obs.r[0] == 0.0 and obs.r[-1] == 0.0 and obs.y[0] > obs.y[-1]
+    assert obs.asymmetry_um < 1e-4
+    assert abs(obs.sigma - 0.02 / np.sqrt(2) / obs.radius_um) < 1e-15
+    # the observed points lie on the true meridian: misfit against the (N = 32) truth ~ 0
+    assert float(M.rms_distance(jnp.asarray(r), jnp.asarray(y), obs)) < 2e-5
+    rn, yn = obs.nodes(16)  # right parity, unit volume
+    geo = capjax.geometry(jnp.asarray(rn), jnp.asarray(yn))
+    assert abs(float(capjax.volume(geo)) - 4 * np.pi / 3) < 1e-3
+
+
+def test_pixels_frames_and_units_from_the_file():
+    x, y = _ellipse(40)
+    rows = [f"{f},{0.25 * f},{a / 0.1:.6f},{b / 0.1:.6f}" for f in (3, 7) for a, b in zip(x, y)]
+    text = "# pixel_size: 100 nm\n# time_unit: ms\nframe,time,x_px,y_px\n" + "\n".join(rows)
+    cs = O.read_contours(io.StringIO(text))
+    assert [c.frame for c in cs] == [3, 7]
+    assert cs[1].time_s == pytest.approx(0.25 * 7 * 1e-3)
+    np.testing.assert_allclose(cs[0].x_um, x, atol=1e-5)
+    # whitespace, two unnamed columns, unit by argument
+    cs = O.read_contours(io.StringIO("\n".join(f"{a} {b}" for a, b in zip(x, y))), units="um")
+    assert len(cs) == 1 and cs[0].n_points == 40
+    obs = O.read_observation(cs[0], sigma_edge="20 nm", axis="major")
+    assert obs.sigma_edge_um == pytest.approx(0.02)
+    assert obs.radius_um == pytest.approx((5.0 * 3.0 * 3.0) ** (1 / 3), rel=2e-3)  # prolate spheroid 5, 3, 3
+
+
+@pytest.mark.parametrize(
+    "kind, match",
+    [
+        ("open", "open curve"),
+        ("self_intersecting", "intersects itself"),
+        ("short", "too short"),
+        ("nan", "NaN or infinite"),
+        ("duplicate", "duplicate point"),
+        ("zero_pixel", "pixel_size: must be a positive"),
+        ("no_units", "units: the contour's unit is not stated"),
+        ("no_pixel_size", "no pixel size was given"),
+        ("bad_unit", "not a length unit"),
+        ("axis_crossings", "crosses the contour"),
+    ],
+)
+def test_bad_contours_are_refused_with_the_problem_named(kind, match):
+    x, y = _ellipse(64)
+    units, pix = "um", None
+    if kind == "open":
+        x, y = x[:48], y[:48]
+    elif kind == "self_intersecting":
+        x, y = x.copy(), y.copy()
+        x[10], x[30], y[10], y[30] = x[30], x[10], y[30], y[10]
+    elif kind == "short":
+        x, y = _ellipse(12)
+    elif kind == "nan":
+        x = x.copy()
+        x[5] = np.nan
+    elif kind == "duplicate":
+        x, y = np.insert(x, 7, x[7]), np.insert(y, 7, y[7])
+    elif kind == "zero_pixel":
+        units, pix = "px", 0.0
+    elif kind == "no_units":
+        units = None
+    elif kind == "no_pixel_size":
+        units = "px"
+    elif kind == "bad_unit":
+        units = "seconds"
+    elif kind == "axis_crossings":
+        x, y = _c_shape()  # its vertical line through the centroid cuts both arms of the C
+    with pytest.raises(ValueError, match=match):
+        c = O.contour_from_arrays(x, y, units, pix)
+        O.meridian_from_contour(c, 0.02, axis=90.0 if kind == "axis_crossings" else "minor")
+
+
+def test_file_without_units_is_refused():
+    with pytest.raises(ValueError, match="unit is not stated"):
+        O.read_contours(io.StringIO("x,y\n" + "\n".join(f"{a},{b}" for a, b in zip(*_ellipse(30)))))
+    with pytest.raises(ValueError, match="name them in a header"):
+        O.read_contours(io.StringIO("\n".join(f"1 {a} {b}" for a, b in zip(*_ellipse(30)))), units="um")
+
+
+def test_nearly_round_contour_warns_that_the_axis_is_undefined():
+    x, y = _ellipse(64, 3.0, 2.999)
+    with pytest.warns(UserWarning, match="poorly defined"):
+        O.meridian_from_contour(O.contour_from_arrays(x, y, "um"), 0.02)
+
+
+# ---------------------------------------------------------------------------------------------
+# misfit
+
+
+def test_misfit_is_independent_of_node_count_and_of_observation_sampling():
+    # truth R = exp(-0.3 P2) sampled at N = 64; observed at two contour samplings (80, 300 points)
+    rt, yt = _exp_meridian(64, -0.3)
+    obs = []
+    for npts in (80, 300):
+        x, y = O.synthetic_contour(rt, yt, npts, radius_um=4.0, noise_um=0.0)
+        obs.append(O.meridian_from_contour(O.contour_from_arrays(x, y, "um"), 0.02, axis="minor"))
+    # the model shape, eps = -0.28, at N = 12, 16, 24, 48
+    ns = (12, 16, 24, 48)
+    vals = np.array([[float(M.misfit(*map(jnp.asarray, _exp_meridian(n, -0.28)), o)) for n in ns] for o in obs])
+    print(vals)
+    # node count: the interpolant converges spectrally (N = 12 vs 48 to 1e-3, 16 vs 48 to 1e-4)
+    np.testing.assert_allclose(vals[:, 0], vals[:, -1], rtol=1e-3)
+    np.testing.assert_allclose(vals[:, 1], vals[:, -1], rtol=1e-4)
+    # observation sampling (arc-length weighted): 80 vs 300 contour points agree to 0.1 %
+    np.testing.assert_allclose(vals[0], vals[1], rtol=1e-3)
+    assert vals.min() > 5.0  # while the 0.02 difference in eps is seen (misfit >> 1)
+
+
+def test_misfit_gradient_in_the_nodes_matches_central_differences():
+    # envelope theorem: theta* under stop_gradient gives the exact derivative of the distance
+    rt, yt = _p2_meridian(32)
+    x, y = O.synthetic_contour(rt, yt, 90, radius_um=4.0, noise_um=0.05, seed=7)
+    obs = O.meridian_from_contour(O.contour_from_arrays(x, y, "um"), 0.05, axis="minor")
+    r, y0 = map(jnp.asarray, _p2_meridian(16, -0.25))
+    f = jax.jit(lambda r, y: M.misfit(r, y, obs))
+    g_r, g_y = jax.grad(f, argnums=(0, 1))(r, y0)
+    h = 1e-6
+    for j in (3, 8, 12):
+        fd_r = (f(r.at[j].add(h), y0) - f(r.at[j].add(-h), y0)) / (2 * h)
+        fd_y = (f(r, y0.at[j].add(h)) - f(r, y0.at[j].add(-h))) / (2 * h)
+        assert abs(float(g_r[j] - fd_r)) < 1e-6 * max(1.0, abs(float(fd_r)))
+        assert abs(float(g_y[j] - fd_y)) < 1e-6 * max(1.0, abs(float(fd_y)))
+
+
+def test_failed_forward_solve_gives_a_large_constant_residual_not_a_crash():
+    # t1 far too short for a steady state: ok is False, residuals are the constant, finite,
+    # with zero derivative (Levenberg–Marquardt then rejects the step)
+    scene = F.ExtensionalFlowScene.create("sphere", 12, t1=0.5)
+    x, y = O.synthetic_contour(*capjax.sphere(12), 60)
+    obs = M.ObservedPoints.of(O.meridian_from_contour(O.contour_from_arrays(x, y, "um"), 0.02, axis=0.0))
+
+    @eqx.filter_jit
+    def res(th, sc, d):
+        return F.shape_residuals(sc, d, th, "forward")
+
+    rho, st = res(jnp.asarray([0.02, 1.0]), scene, obs)
+    assert not bool(st.ok)
+    assert np.all(np.asarray(rho) == F.FAILED_RESIDUAL)
+
+
+# ---------------------------------------------------------------------------------------------
+# gradients of the steady shape (slow: compile the solve and its derivatives)
+
+
+@pytest.mark.slow
+def test_implicit_derivative_of_the_steady_shape_matches_central_differences():
+    # Newton-polished steady state at N = 12, Ca_f = 0.02, C = 1: the implicit-function
+    # derivative of the misfit residuals against central differences of the whole solve
+    # (h = 1e-4 in log-parameters: truncation ~1e-8, Newton converged to 1e-13): 1e-5 relative.
+    scene = F.ExtensionalFlowScene.create("sphere", 12)
+    rt, yt = _p2_meridian(32, 0.25)
+    x, y = O.synthetic_contour(rt, yt, 80, radius_um=4.0)
+    obs = M.ObservedPoints.of(O.meridian_from_contour(O.contour_from_arrays(x, y, "um"), 0.02))
+    p = jnp.log(jnp.asarray([0.02, 1.0]))
+    f = eqx.filter_jit(lambda p, sc, d: F.shape_residuals(sc, d, jnp.exp(p))[0])
+    jac = eqx.filter_jit(lambda p, sc, d: jax.jacfwd(lambda q: F.shape_residuals(sc, d, jnp.exp(q))[0])(p))
+    j = np.asarray(jac(p, scene, obs))
+    h = 1e-4
+    for k in range(2):
+        e = jnp.zeros(2).at[k].set(h)
+        fd = (np.asarray(f(p + e, scene, obs)) - np.asarray(f(p - e, scene, obs))) / (2 * h)
+        assert np.abs(j[:, k] - fd).max() < 1e-5 * np.abs(fd).max(), (k, np.abs(j[:, k] - fd).max())
+
+
+@pytest.mark.slow
+def test_forward_and_reverse_mode_through_the_trajectory_match_central_differences():
+    # fixed horizon t1 = 40 (steady_tol=None: smooth in theta), rtol 1e-10: jacfwd with
+    # diffrax.ForwardMode and jacrev with RecursiveCheckpointAdjoint of the residuals against
+    # central differences (h = 1e-4: truncation 1e-8, solver noise 1e-10/h = 1e-6): 1e-4 relative.
+    scene = F.ExtensionalFlowScene.create("sphere", 12, t1=40.0, steady_tol=None, rtol=1e-10, atol=1e-12)
+    rt, yt = _p2_meridian(32, 0.25)
+    x, y = O.synthetic_contour(rt, yt, 80, radius_um=4.0)
+    obs = M.ObservedPoints.of(O.meridian_from_contour(O.contour_from_arrays(x, y, "um"), 0.02))
+    p = jnp.log(jnp.asarray([0.02, 1.0]))
+
+    def res(q, sc, d, m):
+        return F.shape_residuals(sc, d, jnp.exp(q), m)[0]
+
+    jf = np.asarray(eqx.filter_jit(lambda p, sc, d: jax.jacfwd(res)(p, sc, d, "forward"))(p, scene, obs))
+    jr = np.asarray(eqx.filter_jit(lambda p, sc, d: jax.jacrev(res)(p, sc, d, "reverse"))(p, scene, obs))
+    f = eqx.filter_jit(lambda p, sc, d: res(p, sc, d, "forward"))
+    h = 1e-4
+    for k in range(2):
+        e = jnp.zeros(2).at[k].set(h)
+        fd = (np.asarray(f(p + e, scene, obs)) - np.asarray(f(p - e, scene, obs))) / (2 * h)
+        scale = np.abs(fd).max()
+        assert np.abs(jf[:, k] - fd).max() < 1e-4 * scale
+        assert np.abs(jr[:, k] - fd).max() < 1e-4 * scale
+    np.testing.assert_allclose(jf, jr, atol=1e-7 * np.abs(jf).max())
+
+
+# ---------------------------------------------------------------------------------------------
+# recovery
+
+
+@pytest.fixture(scope="module")
+def synthetic_observation():
+    # truth at N = 16 (Ca_f = 0.02, C = 1), traced at 140 contour points (not the node count),
+    # axis at 20 degrees, noise 0.02 µm on a 4 µm cell (sigma / a = 0.005)
+    scene16 = F.ExtensionalFlowScene.create("sphere", 16)
+    st = eqx.filter_jit(lambda th, sc: F.steady_state(sc, th))(jnp.asarray([0.02, 1.0]), scene16)
+    assert bool(st.ok)
+    x, y = O.synthetic_contour(np.asarray(st.r), np.asarray(st.y), 140, radius_um=4.0, angle_deg=20.0,
+                               centre_um=(30.0, 40.0), noise_um=0.02, seed=3)
+    return O.meridian_from_contour(O.contour_from_arrays(x, y, "um"), 0.02)
+
+
+@pytest.mark.slow
+def test_recovers_capillary_number_from_a_noisy_synthetic_shape(synthetic_observation):
+    # fit at N = 12 (the data came from N = 16). With C fixed at its true value, Ca_f is
+    # well determined: its standard error is ~0.3 % here; the N = 12 vs 16 discretisation
+    # bias is ~0.1 % (the fit of noise-free data). Tolerance: 3 standard errors + 0.3 %.
+    obs = synthetic_observation
+    scene = F.ExtensionalFlowScene.create("sphere", 12)
+    res = F.fit(obs, scene, free=("Ca_f",), starts=[{"C": 1.0}], viscosity=1e-3, strain_rate=100.0)
+    assert res.success, res.summary()
+    se = res.rel_stderr["Ca_f"]
+    assert 1e-4 < se < 0.01
+    assert abs(res.values["Ca_f"] / 0.02 - 1.0) < 3 * se + 3e-3, res.summary()
+    assert 0.5 < res.reduced_chi2 < 1.5  # the noise model is right (sigma = sigma_edge / sqrt 2)
+    # E_s = mu e a / Ca_f = 1e-3 * 100 * 4e-6 / 0.02 = 20 uN/m
+    assert res.physical["E_s"]["value"] == pytest.approx(20.0, rel=3 * se + 3e-3)
+    assert res.physical["E_s"]["units"] == "uN/m"
+    js = res.to_json()
+    assert '"Ca_f"' in js and '"uN/m"' in js
+
+
+@pytest.mark.slow
+def test_two_parameter_fit_warns_that_C_and_Ca_are_confounded(synthetic_observation):
+    # D = 0.21: Ca_f and C are nearly confounded (small-deformation D depends on Ca_f (2 + nu)):
+    # the fit must say so. Ca_f is still recovered within 3 standard errors.
+    scene = F.ExtensionalFlowScene.create("sphere", 12)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = F.fit(synthetic_observation, scene)
+    assert res.success
+    assert any("correlated" in str(w.message) for w in caught)
+    assert abs(res.correlation[0][1]) > 0.95
+    se = res.rel_stderr["Ca_f"]
+    assert abs(res.values["Ca_f"] / 0.02 - 1.0) < 3 * se + 3e-3, res.summary()
+
+
+@pytest.mark.slow
+def test_field_scene_is_a_drop_in_and_its_gradient_matches_small_deformation_theory():
+    # DC field (periodic=True at omega = 0: no charge state), sphere, C = 1, Ca_e = 0.02:
+    # D = (9/64)(5 + nu) Ca_e to first order (nu = 1/2: slope 0.773); the implicit derivative
+    # dD/dCa_e must agree with the slope to O(Ca_e) (10 %), and dD/dC be small.
+    from capjax.electrostatics.applied import ElectricField
+    from capjax.electrostatics.charging import MembraneElectrics
+    from capjax import theory
+
+    ef = ElectricField(0.02, MembraneElectrics(0.1, 50.0, 1.0, 0.0), periodic=True)
+    scene = F.FieldScene.create(ef, rest="sphere", n=12)
+
+    def d_of(th, sc):
+        st = F.steady_state(sc, th)
+        return capjax.deformation(st.r, st.y), st.ok
+
+    th = jnp.asarray([0.02, 1.0])
+    (d, ok), = [eqx.filter_jit(d_of)(th, scene)]
+    g = eqx.filter_jit(lambda th, sc: jax.jacfwd(lambda t: d_of(t, sc)[0])(th))(th, scene)
+    slope = theory.capsule_dc_steady_deformation_slope(0.5)
+    assert bool(ok)
+    assert abs(float(d) / 0.02 - slope) < 0.1 * slope
+    assert abs(float(g[0]) - slope) < 0.1 * slope
+    assert abs(float(g[1])) < 0.1 * slope
