@@ -641,10 +641,13 @@ def _result_message(result) -> str:
 # costs of the derivatives
 
 
-def gradient_costs(n: int = 16, ca: float = 0.02, C: float = 1.0, repeats: int = 2) -> dict[str, dict[str, float]]:
-    """Wall time (compiled) of a forward steady solve and of the 2-column Jacobian of the misfit
-    residuals by each `method` (forward-mode jacfwd, reverse-mode jacrev, implicit), plus the
-    compile times. Run `python -m inverse.fit`."""
+def gradient_costs(n: int = 16, ca: float = 0.02, C: float = 1.0, repeats: int = 2,
+                   reverse_jacobian: bool = False) -> dict[str, dict[str, float]]:
+    """Wall time (compiled) of a forward steady solve, of the 2-column Jacobian of the misfit
+    residuals by forward mode through the trajectory and by the implicit method, and of the
+    gradient of the scalar misfit by reverse mode (one backward pass), plus the compile times.
+    `reverse_jacobian=True` adds jacrev of the M residuals (M backward passes: measured 68 s
+    at N = 16, M = 71). Run `python -m inverse.fit [N]`."""
     from .observe import meridian_from_contour, contour_from_arrays, synthetic_contour
 
     scene = ExtensionalFlowScene.create("sphere", n)
@@ -664,10 +667,24 @@ def gradient_costs(n: int = 16, ca: float = 0.02, C: float = 1.0, repeats: int =
 
     cases = {"forward solve (no derivative)": forward_only}
     for m in METHODS:
+        if m == "reverse" and not reverse_jacobian:
+            continue
+
         def jac(p, scene, m=m):
             f = lambda q: shape_residuals(scene, obs, jnp.exp(q), m)[0]  # noqa: E731
             return (jax.jacrev if m == "reverse" else jax.jacfwd)(f)(p)
         cases[f"jacobian, {m}"] = eqx.filter_jit(jac)
+
+    def grad_misfit(p, scene):
+        return jax.grad(lambda q: jnp.mean(shape_residuals(scene, obs, jnp.exp(q), "reverse")[0] ** 2))(p)
+
+    def grad_misfit_from_forward(p, scene):
+        j = jax.jacfwd(lambda q: shape_residuals(scene, obs, jnp.exp(q), "forward")[0])(p)
+        rho = shape_residuals(scene, obs, jnp.exp(p), "forward")[0]
+        return 2.0 * j.T @ rho / rho.size
+
+    cases["gradient of the misfit, reverse"] = eqx.filter_jit(grad_misfit)
+    cases["gradient of the misfit, forward"] = eqx.filter_jit(grad_misfit_from_forward)
     for name, f in cases.items():
         t0 = time.perf_counter()
         val = jax.block_until_ready(f(p, scene))
@@ -691,5 +708,9 @@ if __name__ == "__main__":  # pragma: no cover
         print(f"{k:34s} compile+first {v['compile_and_first_s']:7.2f} s   run {v['run_s']:7.3f} s")
     jf = np.asarray(res["jacobian, forward"]["value"])
     for k in ("jacobian, reverse", "jacobian, implicit"):
-        j = np.asarray(res[k]["value"])
-        print(f"{k}: max |J - J_forward| / max |J_forward| = {np.abs(j - jf).max() / np.abs(jf).max():.2e}")
+        if k in res:
+            j = np.asarray(res[k]["value"])
+            print(f"{k}: max |J - J_forward| / max |J_forward| = {np.abs(j - jf).max() / np.abs(jf).max():.2e}")
+    gr = np.asarray(res["gradient of the misfit, reverse"]["value"])
+    gf = np.asarray(res["gradient of the misfit, forward"]["value"])
+    print(f"misfit gradient, reverse vs forward: {np.abs(gr - gf).max() / np.abs(gf).max():.2e}")
