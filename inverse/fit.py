@@ -50,7 +50,6 @@ import equinox as eqx
 import jax
 import jax.flatten_util
 import jax.numpy as jnp
-import lineax as lx
 import numpy as np
 import optimistix as optx
 
@@ -70,6 +69,19 @@ METHODS = ("implicit", "forward", "reverse")
 FAILED_RESIDUAL = 1.0e3  # residual (in noise units) returned where the forward solve failed
 CORRELATION_LIMIT = 0.95
 C_REL_ERROR_LIMIT = 0.5
+GN_STEP_LIMIT = 0.1  # a converged fit's Gauss-Newton step, in standard errors of each parameter
+
+
+def _gauss_newton_step_in_se(jac: np.ndarray, rho: np.ndarray) -> float:
+    """max_i |dp_i| / se_i of the Gauss–Newton step dp = -(J^T J)^-1 J^T rho (0 at a minimum)."""
+    jtj = jac.T @ jac
+    try:
+        cov = np.linalg.inv(jtj)
+    except np.linalg.LinAlgError:
+        return math.inf
+    dp = -cov @ (jac.T @ rho)
+    se = np.sqrt(np.maximum(np.diag(cov), 1e-300))
+    return float(np.max(np.abs(dp) / se))
 
 
 # --------------------------------------------------------------------------------------------
@@ -210,10 +222,13 @@ class _SpectralGauge(eqx.Module):
     sine (r) and cosine (y) coefficients of the meridian without the pole values, without
     the uniform axial shift (cosine mode 0) and without the modes the filter damps below
     `freeze` (left where the time integration left them: it never moves them either), and
-    the volume is pinned by a bordering term: with $\hat{\mathbf w}$ the left singular vector
-    of the smallest singular value of the reduced Jacobian,
-    $\tilde{\mathbf f}=\mathbf f+s_1(V-V_0)\hat{\mathbf w}$, whose root is the steady state of volume
-    $V_0$ and whose Jacobian is regular. The charge state of an electric scene, if any, is
+    the volume is pinned by a bordering term: with $\hat{\mathbf w}$ the normalised volume gradient
+    (in the unknowns, at the rest shape: by volume conservation the left null vector),
+    $\tilde{\mathbf f}=\mathbf f+(V-V_0)\hat{\mathbf w}$, whose root is the steady state of volume
+    $V_0$ and whose Jacobian is regular. (Where the discretisation leaks volume, at ~1e-6/t_H
+    at N = 12, the root carries a residual of that size along $\hat{\mathbf w}$; a border taken
+    from an SVD at each theta made the root depend on theta through the border, 1e-5
+    relative in the derivative.) The charge state of an electric scene, if any, is
     appended as nodal unknowns."""
 
     b: jax.Array  # interior r nodes -> sine coefficients k = 1..n-1
@@ -303,41 +318,46 @@ def _central_jacobian(f, c, h):
 def _newton(theta, x0: State, scene: _SceneBase):
     """Newton on the bordered steady problem from the trajectory's state `x0`.
 
-    One traced Jacobian (inside the loop) serves every iteration; the border vector comes
-    from the SVD of the first. Returns the root, the bordered Jacobian at the last iterate,
-    the border (w, s1) and the size of the last update."""
+    One traced Jacobian (inside the loop) serves every iteration. The border vector is the
+    volume gradient in the unknowns at the *rest* shape (normalised; theta-independent, so the
+    bordered root is a smooth function of theta whose implicit derivative is exact): by
+    volume conservation it is the left null vector of the Jacobian up to the filtered modes.
+    Returns the root, the bordered Jacobian at the last iterate, the border and
+    (last update, residual before it)."""
     gauge, rate, vol = _steady_problem(scene, x0)
     c0 = gauge.unknowns(x0)
     m = c0.size
+    rest = State(r=scene.base_model.rest.r, y=scene.base_model.rest.y, charge=x0.charge)
+    w = jax.grad(lambda c: volume(geometry(*(lambda x: (x.r, x.y))(gauge.state(c, rest)))))(gauge.unknowns(rest))
+    w = w / jnp.linalg.norm(w)
+    s1 = 1.0
 
     def body(i, carry):
-        c, w, s1, _, _ = carry
+        c, _, _ = carry
         jr, f = _central_jacobian(lambda cc: rate(cc, theta), c, scene.jacobian_step)
-        u, sv, _ = jnp.linalg.svd(jr)
-        w = jnp.where(i == 0, u[:, -1], w)
-        s1 = jnp.where(i == 0, sv[0], s1)
         v, dv = jax.value_and_grad(vol)(c)
         jb = jr + s1 * jnp.outer(w, dv)
         dc = jnp.linalg.solve(jb, -(f + s1 * v * w))
-        return c + dc, w, s1, jb, jnp.stack([jnp.max(jnp.abs(dc)), jnp.max(jnp.abs(f))])
+        return c + dc, jb, jnp.stack([jnp.max(jnp.abs(dc)), jnp.max(jnp.abs(f))])
 
-    init = (c0, jnp.zeros(m), jnp.asarray(1.0), jnp.eye(m), jnp.full(2, jnp.inf))
-    c, w, s1, jb, info = jax.lax.fori_loop(0, scene.newton_steps, body, init)
+    init = (c0, jnp.eye(m), jnp.full(2, jnp.inf))
+    c, jb, info = jax.lax.fori_loop(0, scene.newton_steps, body, init)
     return c, jb, w, s1, info
 
 
-@jax.custom_jvp
-def _steady_root(theta, x0, scene):
-    c, _, _, _, info = _newton(theta, x0, scene)
+@functools.partial(jax.custom_jvp, nondiff_argnums=(3,))
+def _steady_root(theta, x0, scene_arrays, scene_static):
+    c, _, _, _, info = _newton(theta, x0, eqx.combine(scene_arrays, scene_static))
     return c, info
 
 
 @_steady_root.defjvp
-def _steady_root_jvp(primals, tangents):
-    r"""Implicit function theorem on the bordered problem: $\tilde J\,\dot c=-\partial_\theta\tilde f\,\dot\theta$.
+def _steady_root_jvp(scene_static, primals, tangents):
+    r"""Implicit function theorem on the bordered problem: $\tilde J\,\dot c=-\partial_\theta f\,\dot\theta$.
     (x0 and the scene are constants: the trajectory is not differentiated.)"""
-    theta, x0, scene = primals
+    theta, x0, scene_arrays = primals
     dtheta = tangents[0]
+    scene = eqx.combine(scene_arrays, scene_static)
     c, jb, w, s1, info = _newton(theta, x0, scene)
     _, rate, vol = _steady_problem(scene, x0)
     _, f_dot = jax.jvp(lambda th: rate(c, th), (theta,), (dtheta,))
@@ -347,9 +367,14 @@ def _steady_root_jvp(primals, tangents):
 
 def _polish(scene: _SceneBase, x0: State, theta):
     """Newton from the trajectory's steady state on the well-posed steady problem
-    (`_SpectralGauge`), differentiable in theta by the implicit function theorem."""
+    (`_SpectralGauge`), differentiable in theta by the implicit function theorem.
+
+    Only the scene's arrays go through `custom_jvp`; its Python scalars stay static, since
+    the model branches on some of them (omega == 0 selects the DC traction, lambda == 1 the
+    single-layer formulation): traced, they would silently select the general branch."""
     gauge = _SpectralGauge.create(scene.n, scene.base_model.filter_velocity, scene.freeze)
-    c, info = _steady_root(theta, x0, scene)
+    arrays, static = eqx.partition(scene, eqx.is_array)
+    c, info = _steady_root(theta, x0, arrays, static)
     return gauge.state(c, x0), info
 
 
@@ -427,6 +452,7 @@ class FitResult:
     physical: dict[str, dict[str, float | str]] = dataclasses.field(default_factory=dict)
     warnings: list[str] = dataclasses.field(default_factory=list)
     starts_tried: list[dict] = dataclasses.field(default_factory=list)
+    gauss_newton_step_in_se: float = math.nan  # ~0 at a minimum (see GN_STEP_LIMIT)
 
     def to_dict(self) -> dict:
         units = {"Ca_f": "1 (mu e a / E_s)", "Ca_e": "1 (eps_e eps0 a E0^2 / E_s)", "C": "1"}
@@ -531,7 +557,7 @@ def _lm_runner(method: str, idx: tuple[int, ...], max_steps: int, rtol: float, a
 def fit(obs: Observation, scene: _SceneBase, *, starts: list[dict] | None = None, free: tuple[str, ...] | None = None,
         method: str = "implicit", max_steps: int = 40, rtol: float = 1e-4, atol: float = 1e-4,
         viscosity: float | None = None, strain_rate: float | None = None,
-        scale_by_residuals: bool = False) -> FitResult:
+        scale_by_residuals: bool = False, restarts: int = 3) -> FitResult:
     """Levenberg–Marquardt fit of the steady shape of `scene` to `obs`.
 
     - `starts`: list of dicts {name: value} (physical values; missing names default to the
@@ -541,7 +567,10 @@ def fit(obs: Observation, scene: _SceneBase, *, starts: list[dict] | None = None
     - `method`: derivative of the steady state, see `steady_state`.
     - `viscosity` (Pa s) and `strain_rate` (1/s): give E_s and G in physical units.
     - `scale_by_residuals`: multiply the covariance by chi2/(M-k), i.e. estimate sigma
-      from the residuals instead of trusting sigma_edge."""
+      from the residuals instead of trusting sigma_edge.
+    - `restarts`: LM is restarted from where it stopped (fresh trust region) while the
+      Gauss–Newton step there exceeds `GN_STEP_LIMIT` standard errors; the result is
+      flagged not converged if it still does."""
     names = scene.names
     free = tuple(names) if free is None else tuple(free)
     for k in free:
@@ -571,11 +600,21 @@ def fit(obs: Observation, scene: _SceneBase, *, starts: list[dict] | None = None
     t0 = time.perf_counter()
     for s in starts:
         fixed_theta = jnp.asarray([float(s[k]) for k in names])
-        p0 = jnp.log(jnp.asarray([float(s[k]) for k in free]))
-        p, result, nsteps, rho, ok, jac = jax.block_until_ready(run(p0, (scene, fixed_theta, data)))
+        p = jnp.log(jnp.asarray([float(s[k]) for k in free]))
+        nsteps_total = 0
+        for attempt in range(restarts + 1):
+            p, result, nsteps, rho, ok, jac = jax.block_until_ready(run(p, (scene, fixed_theta, data)))
+            nsteps_total += int(nsteps)
+            gn = _gauss_newton_step_in_se(np.asarray(jac), np.asarray(rho)) if bool(ok) else math.inf
+            # a trust region shrunk by rejected trial steps (failed solves, a curved valley) can
+            # make LM stop on a small step short of the minimum: restart with a fresh region
+            if gn < GN_STEP_LIMIT:
+                break
+        nsteps = nsteps_total
         chi2 = float(jnp.sum(rho**2)) if bool(ok) else math.inf
         rec = {"start": {k: float(v) for k, v in s.items()}, "chi2": chi2, "steps": int(nsteps),
-               "message": _result_message(result), "ok": bool(ok)}
+               "message": _result_message(result), "ok": bool(ok), "restarts": attempt,
+               "gauss_newton_step_in_se": gn}
         tried.append(rec)
         if best is None or chi2 < best[0]:
             best = (chi2, s, fixed_theta, p, result, nsteps, rho, ok, jac)
@@ -615,9 +654,14 @@ def fit(obs: Observation, scene: _SceneBase, *, starts: list[dict] | None = None
                         "match the residuals; standard errors are unreliable (try scale_by_residuals=True)")
     else:
         warn.append("the forward solve failed at the final parameters (no steady state); no estimate")
-    success = bool(ok) and result == optx.RESULTS.successful
+    success = bool(ok) and bool(result == optx.RESULTS.successful)
     if not success and bool(ok):
         warn.append(f"Levenberg–Marquardt did not converge: {_result_message(result)}")
+    gn = _gauss_newton_step_in_se(jac, np.asarray(rho)) if bool(ok) else math.inf
+    if bool(ok) and gn >= GN_STEP_LIMIT:
+        success = False
+        warn.append(f"not at the minimum: the Gauss–Newton step from the estimate is {gn:.2g} standard errors "
+                    f"(after {restarts} restarts); try other starts or more max_steps")
     for w in warn:
         warnings.warn(w, stacklevel=2)
     phys = _physical(values, rel, free, names, obs, viscosity, strain_rate, cov, idx) if bool(ok) else {}
@@ -625,7 +669,8 @@ def fit(obs: Observation, scene: _SceneBase, *, starts: list[dict] | None = None
                      n_points=m, reduced_chi2=red, rms_distance_um=float(np.sqrt(chi2 / m) * obs.sigma * obs.radius_um)
                      if bool(ok) else math.nan, success=success, message=_result_message(result),
                      n_steps=int(nsteps), wall_s=wall, n_nodes=scene.n, method=method,
-                     start={kk: float(v) for kk, v in s.items()}, physical=phys, warnings=warn, starts_tried=tried)
+                     start={kk: float(v) for kk, v in s.items()}, physical=phys, warnings=warn, starts_tried=tried,
+                     gauss_newton_step_in_se=gn)
 
 
 def _result_message(result) -> str:

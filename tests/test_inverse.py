@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 
 import capjax
-from capjax.integrate.solve import simulate
 from inverse import fit as F
 from inverse import misfit as M
 from inverse import observe as O
@@ -166,7 +165,6 @@ def test_misfit_is_independent_of_node_count_and_of_observation_sampling():
     # the model shape, eps = -0.28, at N = 12, 16, 24, 48
     ns = (12, 16, 24, 48)
     vals = np.array([[float(M.misfit(*map(jnp.asarray, _exp_meridian(n, -0.28)), o)) for n in ns] for o in obs])
-    print(vals)
     # node count: the interpolant converges spectrally (N = 12 vs 48 to 1e-3, 16 vs 48 to 1e-4)
     np.testing.assert_allclose(vals[:, 0], vals[:, -1], rtol=1e-3)
     np.testing.assert_allclose(vals[:, 1], vals[:, -1], rtol=1e-4)
@@ -213,10 +211,12 @@ def test_failed_forward_solve_gives_a_large_constant_residual_not_a_crash():
 
 @pytest.mark.slow
 def test_implicit_derivative_of_the_steady_shape_matches_central_differences():
-    # Newton-polished steady state at N = 12, Ca_f = 0.02, C = 1: the implicit-function
+    # Newton-polished steady state at N = 16, Ca_f = 0.02, C = 1: the implicit-function
     # derivative of the misfit residuals against central differences of the whole solve
-    # (h = 1e-4 in log-parameters: truncation ~1e-8, Newton converged to 1e-13): 1e-5 relative.
-    scene = F.ExtensionalFlowScene.create("sphere", 12)
+    # (h = 1e-4 in log-parameters: truncation ~1e-8, Newton converged to 1e-13). Measured
+    # 1e-8 relative; assert 1e-6. (At N = 12 the agreement is 1.1e-5: the filter-frozen top
+    # modes, which the implicit derivative holds fixed, still creep during the trajectory.)
+    scene = F.ExtensionalFlowScene.create("sphere", 16)
     rt, yt = _p2_meridian(32, 0.25)
     x, y = O.synthetic_contour(rt, yt, 80, radius_um=4.0)
     obs = M.ObservedPoints.of(O.meridian_from_contour(O.contour_from_arrays(x, y, "um"), 0.02))
@@ -228,7 +228,7 @@ def test_implicit_derivative_of_the_steady_shape_matches_central_differences():
     for k in range(2):
         e = jnp.zeros(2).at[k].set(h)
         fd = (np.asarray(f(p + e, scene, obs)) - np.asarray(f(p - e, scene, obs))) / (2 * h)
-        assert np.abs(j[:, k] - fd).max() < 1e-5 * np.abs(fd).max(), (k, np.abs(j[:, k] - fd).max())
+        assert np.abs(j[:, k] - fd).max() < 1e-6 * np.abs(fd).max(), (k, np.abs(j[:, k] - fd).max())
 
 
 @pytest.mark.slow
@@ -276,19 +276,21 @@ def synthetic_observation():
 
 @pytest.mark.slow
 def test_recovers_capillary_number_from_a_noisy_synthetic_shape(synthetic_observation):
-    # fit at N = 12 (the data came from N = 16). With C fixed at its true value, Ca_f is
-    # well determined: its standard error is ~0.3 % here; the N = 12 vs 16 discretisation
-    # bias is ~0.1 % (the fit of noise-free data). Tolerance: 3 standard errors + 0.3 %.
+    # fit at N = 12 (the data came from N = 16). With C fixed at its true value Ca_f is well
+    # determined: measured 0.01995 +/- 0.35 % (0.7 standard errors low); the fit of the same
+    # data without noise gives 0.0200002 (N = 12 vs 16 discretisation bias 1e-5).
+    # Tolerance: 3 standard errors + 0.1 % (the bias and the LM tolerance 1e-4, with margin).
     obs = synthetic_observation
     scene = F.ExtensionalFlowScene.create("sphere", 12)
     res = F.fit(obs, scene, free=("Ca_f",), starts=[{"C": 1.0}], viscosity=1e-3, strain_rate=100.0)
     assert res.success, res.summary()
     se = res.rel_stderr["Ca_f"]
     assert 1e-4 < se < 0.01
-    assert abs(res.values["Ca_f"] / 0.02 - 1.0) < 3 * se + 3e-3, res.summary()
+    assert abs(res.values["Ca_f"] / 0.02 - 1.0) < 3 * se + 1e-3, res.summary()
     assert 0.5 < res.reduced_chi2 < 1.5  # the noise model is right (sigma = sigma_edge / sqrt 2)
-    # E_s = mu e a / Ca_f = 1e-3 * 100 * 4e-6 / 0.02 = 20 uN/m
-    assert res.physical["E_s"]["value"] == pytest.approx(20.0, rel=3 * se + 3e-3)
+    assert res.gauss_newton_step_in_se < F.GN_STEP_LIMIT
+    # E_s = mu e a / Ca_f = 1e-3 * 100 * 4e-6 / 0.02 = 20 uN/m (a measured from the contour)
+    assert res.physical["E_s"]["value"] == pytest.approx(20.0, rel=3 * se + 1e-3)
     assert res.physical["E_s"]["units"] == "uN/m"
     js = res.to_json()
     assert '"Ca_f"' in js and '"uN/m"' in js
@@ -297,7 +299,10 @@ def test_recovers_capillary_number_from_a_noisy_synthetic_shape(synthetic_observ
 @pytest.mark.slow
 def test_two_parameter_fit_warns_that_C_and_Ca_are_confounded(synthetic_observation):
     # D = 0.21: Ca_f and C are nearly confounded (small-deformation D depends on Ca_f (2 + nu)):
-    # the fit must say so. Ca_f is still recovered within 3 standard errors.
+    # the fit must say so. From C = 1 (measured: Ca_f = 0.01987 +/- 1.5 %, C = 1.08 +/- 32 %,
+    # correlation -0.974) Ca_f is recovered within 3 standard errors. (From C = 3 the same data
+    # lead to a second, equally good minimum at C = 61: the valley runs to the
+    # area-incompressible limit; both fits carry the warnings.)
     scene = F.ExtensionalFlowScene.create("sphere", 12)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -306,14 +311,15 @@ def test_two_parameter_fit_warns_that_C_and_Ca_are_confounded(synthetic_observat
     assert any("correlated" in str(w.message) for w in caught)
     assert abs(res.correlation[0][1]) > 0.95
     se = res.rel_stderr["Ca_f"]
-    assert abs(res.values["Ca_f"] / 0.02 - 1.0) < 3 * se + 3e-3, res.summary()
+    assert abs(res.values["Ca_f"] / 0.02 - 1.0) < 3 * se + 1e-3, res.summary()
 
 
 @pytest.mark.slow
 def test_field_scene_is_a_drop_in_and_its_gradient_matches_small_deformation_theory():
     # DC field (periodic=True at omega = 0: no charge state), sphere, C = 1, Ca_e = 0.02:
-    # D = (9/64)(5 + nu) Ca_e to first order (nu = 1/2: slope 0.773); the implicit derivative
-    # dD/dCa_e must agree with the slope to O(Ca_e) (10 %), and dD/dC be small.
+    # D = s Ca_e + b Ca_e^2 + O(Ca_e^3) with s = (9/64)(5 + nu) = 0.773 (nu = 1/2), so
+    # D / Ca_e = s + O(Ca_e) (10 %) and dD/dCa_e = 2 D / Ca_e - s + O(Ca_e^2): the implicit
+    # derivative must match the latter to 2 % of s (measured 0.676 vs 0.673); dD/dC is small.
     from capjax.electrostatics.applied import ElectricField
     from capjax.electrostatics.charging import MembraneElectrics
     from capjax import theory
@@ -326,10 +332,10 @@ def test_field_scene_is_a_drop_in_and_its_gradient_matches_small_deformation_the
         return capjax.deformation(st.r, st.y), st.ok
 
     th = jnp.asarray([0.02, 1.0])
-    (d, ok), = [eqx.filter_jit(d_of)(th, scene)]
+    d, ok = eqx.filter_jit(d_of)(th, scene)
     g = eqx.filter_jit(lambda th, sc: jax.jacfwd(lambda t: d_of(t, sc)[0])(th))(th, scene)
     slope = theory.capsule_dc_steady_deformation_slope(0.5)
     assert bool(ok)
     assert abs(float(d) / 0.02 - slope) < 0.1 * slope
-    assert abs(float(g[0]) - slope) < 0.1 * slope
+    assert abs(float(g[0]) - (2 * float(d) / 0.02 - slope)) < 0.02 * slope
     assert abs(float(g[1])) < 0.1 * slope
