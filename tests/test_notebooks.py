@@ -121,12 +121,27 @@ def _check_fit(res: dict, stdout: str, out: Path) -> None:
     assert full["physical"]["E_s"]["units"] == "uN/m"
 
 
+def _check_design(res: dict, stdout: str, out: Path) -> None:
+    # the design for D* = 0.15 in extensional flow, verified by a plain forward run (no Newton
+    # polish, steady_tol 1e-5: D within ~1e-4 of the root, measured 5e-5 at N = 12); the
+    # max-tension designs hit 10 mN/m in their forward checks (measured within 0.1 %; 1 % allowed)
+    d = res["design_deformation"]
+    assert d["success"]
+    assert abs(d["achieved_D"] - d["target_D"]) < 1e-6
+    assert abs(d["forward_check_D"] - d["target_D"]) < 1e-3
+    assert d["dD_dlogCa"] > 0.0  # softer (larger Ca_f) deforms more
+    t = res["tension_designs"]
+    assert all(abs(v / 10.0 - 1.0) < 0.01 for v in t["forward_check_max_tension_mN_per_m"])
+    assert all(b > a for a, b in zip(t["E_s_min_mN_per_m"], t["E_s_min_mN_per_m"][1:]))  # faster flow: stiffer
+
+
 CHECKS = {
     "forward_paper_figures": (
         ["shapes_extensional", "deformation_history", "tensions_pressure", "streamlines", "ac_field_vm"],
         _check_forward,
     ),
     "fit_shear_modulus": (["observed_contour", "observed_vs_fitted", "ca_c_correlation"], _check_fit),
+    "design_stiffness": (["design_deformation", "design_tension"], _check_design),
 }
 
 

@@ -1,4 +1,4 @@
-"""Figures like the paper's, from a result dataset (matplotlib, Agg backend).
+"""Figures like the paper's, from a result dataset (matplotlib `Figure` objects, no pyplot state).
 
 - `shape_figure`: meridians at chosen times mirrored about the axis (the paper's
   line styles: solid black, dashed red, dash-dotted green, ... for later times);
@@ -11,13 +11,10 @@
 
 from __future__ import annotations
 
-import matplotlib
+import json
 
-matplotlib.use("Agg")
-import json  # noqa: E402
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import numpy as np
+from matplotlib.figure import Figure  # no pyplot: the caller's backend (e.g. Jupyter inline) is left alone
 
 # the paper's sequence for t = 0, then later times, then the steady state
 PAPER_STYLES = [("-", "k"), ("--", "r"), ("-.", "forestgreen"), ((0, (4, 1.5, 1, 1.5, 1, 1.5)), "m"),
@@ -116,13 +113,13 @@ def plot_history(ax, ds) -> None:
 
 def shape_figure(ds, path, times=None, title: str = "") -> None:
     """The shapes at `times` (default: five spread over the run), mirrored about the axis."""
-    fig, ax = plt.subplots(figsize=(6, 4.5))
+    fig = Figure(figsize=(6, 4.5))
+    ax = fig.subplots()
     plot_shapes(ax, ds, time_indices(ds, times))
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
-    plt.close(fig)
 
 
 def summary_figure(ds, path, times=None, title: str = "") -> None:
@@ -133,7 +130,7 @@ def summary_figure(ds, path, times=None, title: str = "") -> None:
     has_v = "transmembrane_potential" in ds
     rows = 2 + has_p + has_v
     cols = max(2, len(idx))
-    fig = plt.figure(figsize=(4.2 * cols, 3.6 * rows))
+    fig = Figure(figsize=(4.2 * cols, 3.6 * rows))
     grid = fig.add_gridspec(rows, cols)
     plot_shapes(fig.add_subplot(grid[0, : cols // 2 + (cols % 2)]), ds, time_indices(ds, times))
     plot_history(fig.add_subplot(grid[0, cols // 2 + (cols % 2):]), ds)
@@ -147,7 +144,6 @@ def summary_figure(ds, path, times=None, title: str = "") -> None:
         fig.suptitle(title, fontsize=11)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def plot_result(ds, path, title: str = "") -> None:

@@ -11,14 +11,11 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import numpy as np  # noqa: E402
-
-from ..flow.field import flow_field  # noqa: E402
-from ..geometry import spectral  # noqa: E402
-from ..geometry.spectral import EVEN, ODD  # noqa: E402
+from ..flow.field import flow_field
+from ..geometry import spectral
+from ..geometry.spectral import EVEN, ODD
 
 
 class GridFlow(NamedTuple):

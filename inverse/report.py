@@ -1,0 +1,122 @@
+"""Writing fit results of one or many cells: JSON (everything, with units), CSV (one row per
+cell, units in the column names) and a figure of observed against fitted contours
+(used by `capjax fit`; matplotlib with the Agg backend)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .design import _clean
+
+CSV_COLUMNS = (
+    "source", "frame", "time_s", "n_points", "radius_um", "Ca_f", "Ca_f_rel_stderr", "C", "C_rel_stderr",
+    "E_s_uN_per_m", "E_s_rel_stderr", "G_uN_per_m", "G_rel_stderr", "chi2", "reduced_chi2", "rms_distance_um",
+    "observed_D", "fitted_D_forward", "success", "lm_steps", "wall_s", "warnings",
+)
+
+
+def cell_record(obs, result, check=None, frame=None) -> dict:
+    """One cell's JSON record: the `FitResult` (values, standard errors, correlation, units,
+    warnings), the observation's geometry and, if given, the forward check of the fitted shape."""
+    d = result.to_dict()
+    d["observation"] = {"source": obs.source, "frame": frame, "time_s": obs.time_s, "radius_um": obs.radius_um,
+                        "axis_angle_deg": obs.axis_angle_deg, "centre_um": list(obs.centre_um),
+                        "asymmetry_um": obs.asymmetry_um, "n_input_points": obs.n_input,
+                        "sigma_edge_um": obs.sigma_edge_um, "deformation": obs.deformation(),
+                        "units": {"radius_um": "um", "centre_um": "um", "asymmetry_um": "um",
+                                  "sigma_edge_um": "um", "axis_angle_deg": "deg", "time_s": "s"}}
+    d["forward_check"] = None if check is None else check.to_dict()
+    return d
+
+
+def csv_row(obs, result, check=None, frame=None) -> dict:
+    v, se, ph = result.values, result.rel_stderr, result.physical
+
+    def phys(k, field):
+        q = ph.get(k)
+        return "" if q is None else q[field]
+
+    return {"source": obs.source, "frame": "" if frame is None else frame,
+            "time_s": "" if obs.time_s is None else obs.time_s, "n_points": result.n_points,
+            "radius_um": obs.radius_um, "Ca_f": v.get("Ca_f"), "Ca_f_rel_stderr": se.get("Ca_f", ""),
+            "C": v.get("C"), "C_rel_stderr": se.get("C", ""), "E_s_uN_per_m": phys("E_s", "value"),
+            "E_s_rel_stderr": phys("E_s", "rel_stderr"), "G_uN_per_m": phys("G", "value"),
+            "G_rel_stderr": phys("G", "rel_stderr"), "chi2": result.chi2, "reduced_chi2": result.reduced_chi2,
+            "rms_distance_um": result.rms_distance_um, "observed_D": obs.deformation(),
+            "fitted_D_forward": "" if check is None else check.deformation, "success": result.success,
+            "lm_steps": result.n_steps, "wall_s": result.wall_s, "warnings": "; ".join(result.warnings)}
+
+
+def write_json(path, payload: dict) -> Path:
+    path = Path(path)
+    path.write_text(json.dumps(_clean(payload), indent=2) + "\n", encoding="utf-8")
+    return path
+
+
+def write_csv(path, rows: list[dict]) -> Path:
+    path = Path(path)
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(CSV_COLUMNS))
+        w.writeheader()
+        for row in rows:
+            w.writerow({k: ("" if isinstance(x, float) and not math.isfinite(x) else x) for k, x in row.items()})
+    return path
+
+
+def contour_in_axis_frame(contour, obs) -> tuple[np.ndarray, np.ndarray]:
+    """The raw contour points (µm) in the observation's frame: axial coordinate from the volume
+    centroid along the symmetry axis, transverse coordinate across it."""
+    th = math.radians(obs.axis_angle_deg)
+    dx, dy = contour.x_um - obs.centre_um[0], contour.y_um - obs.centre_um[1]
+    return dx * math.cos(th) + dy * math.sin(th), -dx * math.sin(th) + dy * math.cos(th)
+
+
+def fit_figure(path, cells: list[tuple], title: str = "", max_panels: int = 16) -> Path:
+    """Observed against fitted contours: per cell a panel with the raw contour points, the averaged
+    observed meridian (both halves) and the fitted steady shape (from the forward check),
+    in µm with the symmetry axis horizontal. `cells`: (contour, obs, result, check) tuples."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .observe import synthetic_contour
+
+    cells = cells[:max_panels]
+    k = max(len(cells), 1)
+    ncol = min(k, 4)
+    nrow = math.ceil(k / ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(max(3.4 * ncol, 5.0), 3.4 * nrow), squeeze=False)
+    for ax in axes.flat[len(cells):]:
+        ax.axis("off")
+    for ax, (contour, obs, result, check) in zip(axes.flat, cells):
+        xi, eta = contour_in_axis_frame(contour, obs)
+        ax.plot(xi, eta, ".", ms=3, color="0.45", label="observed edge")
+        ro, yo = obs.points_um()
+        ax.plot(yo, ro, "-", color="C0", lw=1.0, label="observed meridian")
+        ax.plot(yo, -ro, "-", color="C0", lw=1.0)
+        if check is not None and check.r is not None:
+            x, y = synthetic_contour(check.r, check.y, 400, radius_um=obs.radius_um)
+            ax.plot(np.append(x, x[0]), np.append(y, y[0]), "--", color="C3", lw=1.3, label="fitted")
+        lab = ", ".join(f"{n} = {result.values[n]:.4g}" for n in result.free)
+        es = result.physical.get("E_s")
+        if es is not None:
+            lab += f"\nE_s = {es['value']:.3g} {es['units']}"
+        frame = "" if obs.time_s is None else f"t = {obs.time_s:g} s: "
+        ax.set_title(frame + lab, fontsize=8)
+        ax.set_aspect("equal")
+        ax.set_xlabel("along the axis (µm)", fontsize=8)
+        ax.set_ylabel("across (µm)", fontsize=8)
+        ax.tick_params(labelsize=7)
+    axes.flat[0].legend(fontsize=7, loc="center")  # inside the contour: no data there
+    if title:
+        fig.suptitle(title, fontsize=8, wrap=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

@@ -1,0 +1,300 @@
+"""inverse/design.py (stiffness design), the `capjax fit` and `capjax design` commands, and the
+fit report writers.
+
+The design tests share one compiled Levenberg–Marquardt solve (both objectives use the same
+residual function, N = 12 sphere, C fixed) and one compiled forward check; the CLI design test
+builds the same scene and reuses both. Compilation dominates: about 1-2 minutes on two shared
+cores. The end-to-end `capjax fit` runs compile the fit (another 1-2 minutes) and are slow."""
+
+import csv
+import json
+import math
+import warnings
+from pathlib import Path
+
+import matplotlib.image as mpimg
+import pytest
+from typer.testing import CliRunner
+
+from capjax import cli
+from inverse import design as D
+from inverse import fit as F
+from inverse import observe as O
+from inverse import report
+
+EXAMPLES = Path(__file__).parent.parent / "examples"
+CONTOUR = EXAMPLES / "observed_contour_sphere_Ca0.02_C1.csv"
+PIXELS = EXAMPLES / "observed_contour_sphere_pixels.csv"
+runner = CliRunner()
+
+# forward check accuracy: it stops at max |dx/dt| < steady_tol = 1e-5 (a/t_H); the slowest
+# relaxation time of the steady shape is below ~100 t_H (85 t_H at Ca_f = 0.02, N = 16:
+# docs/inverse.md), so its state, and D, is within ~1e-5 x 100 = 1e-3 of the steady state.
+FORWARD_D_TOL = 1e-3
+# the tension error follows the shape error: 1e-3 in D at D ~ 0.1 is 1 % of the deformation,
+# so 1 % of the deformation-induced part of the tension at most (measured: 3e-4)
+FORWARD_T_REL_TOL = 1e-2
+
+
+def _invoke(*args):
+    return runner.invoke(cli.app, [str(a) for a in args])
+
+
+@pytest.fixture(scope="module")
+def scene():
+    # exactly what `capjax design --n 12` builds, so the CLI test reuses the compiled solves
+    return F.ExtensionalFlowScene.create("sphere", n=12, viscosity_ratio=1.0, bending=None)
+
+
+@pytest.fixture(scope="module")
+def d_design(scene):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a converged one-parameter design warns about nothing
+        return D.design_for_deformation(scene, 0.1, conditions=D.FlowConditions(1e-3, 100.0, 4.0))
+
+
+# ---------------------------------------------------------------------------------------------
+# bad input: refused before anything compiles
+
+
+@pytest.fixture
+def no_compile(monkeypatch):
+    def refuse(*a, **k):
+        raise AssertionError("compiled before the input was validated")
+
+    monkeypatch.setattr(D, "_design_runner", refuse)
+    monkeypatch.setattr(D, "_forward", refuse)
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(target_D=0.6), r"target_D: 0.6 is out of the reachable range .*< D <= 0.4"),
+    (dict(target_D=-0.05), r"target_D: -0.05 is out of the reachable range.*elongates"),
+    (dict(target_D=0.0), r"target_D: 0.0 is out of the reachable range.*D_rest"),
+    (dict(target_D=float("nan")), r"target_D: nan is out of the reachable range"),
+    (dict(target_D="big"), r"target_D: must be a number"),
+    (dict(target_D=0.1, free=("E_s",)), r"free: unknown parameter 'E_s'; this scene has \('Ca_f', 'C'\)"),
+    (dict(target_D=0.1, free=("C",)), r"free: must include the capillary number 'Ca_f'"),
+    (dict(target_D=0.1, free=()), r"free: nothing to design"),
+    (dict(target_D=0.1, start={"Ca_f": -1.0}), r"start\['Ca_f'\]: must be a positive finite number"),
+    (dict(target_D=0.1, start={"Ca": 0.1}), r"start: unknown parameter 'Ca'"),
+    (dict(target_D=0.1, conditions=D.FieldConditions(80.0, 1e5, 4.0)),
+     r"conditions: FieldConditions gives Ca_e, but this scene's capillary number is Ca_f"),
+])
+def test_bad_deformation_design_input_names_the_field_and_range(scene, no_compile, kw, match):
+    target = kw.pop("target_D")
+    with pytest.raises(ValueError, match=match):
+        D.design_for_deformation(scene, target, **kw)
+
+
+@pytest.mark.parametrize("limit, cond, match", [
+    (-1e-3, D.FlowConditions(1e-3, 100.0, 4.0), r"limit: the tension limit must be positive and finite \(N/m\)"),
+    (0.0, None, r"limit: the tension limit must be positive.*units of the forcing"),
+    # 1 uN/m < 5 mu e a = 2 uN/m: even a rigid sphere exceeds it
+    (1e-6, D.FlowConditions(1e-3, 100.0, 4.0), r"limit: 1e-06 N/m is out of the reachable range.*0.002 mN/m"),
+    (4.9, None, r"limit: 4.9 .* out of the reachable range.*5 \(5 mu e a\)"),
+])
+def test_bad_tension_limit_is_refused_with_the_valid_range(scene, no_compile, limit, cond, match):
+    with pytest.raises(ValueError, match=match):
+        D.design_for_max_tension(scene, limit, conditions=cond)
+
+
+def test_bad_conditions_are_refused():
+    with pytest.raises(ValueError, match=r"strain_rate: must be a positive finite number, got -1"):
+        D.FlowConditions(1e-3, -1.0, 4.0)
+    with pytest.raises(ValueError, match=r"radius_um: must be a positive finite number"):
+        D.FieldConditions(80.0, 1e5, float("inf"))
+
+
+# ---------------------------------------------------------------------------------------------
+# design (one compile of the LM solve and one of the forward check for the whole module)
+
+
+def test_design_reaches_target_deformation_in_the_forward_check(scene, d_design):
+    r = d_design
+    assert r.success and r.message == "converged" and r.free == ("Ca_f",) and r.values["C"] == 1.0
+    assert abs(r.achieved["deformation"] - 0.1) < 1e-6  # at the Newton-polished steady state
+    fc = r.forward_check
+    assert fc.status == "steady_state" and fc.max_rate < fc.steady_tol
+    assert abs(fc.deformation - 0.1) < FORWARD_D_TOL, fc
+    assert fc.target == 0.1 and abs(fc.relative_error) < FORWARD_D_TOL / 0.1
+    # first-order theory D = 15/2 (2 + nu) Ca_f underestimates Ca_f by < 30 % at D = 0.1
+    ca_lin = 0.1 / (7.5 * 2.5)
+    assert 1.0 < r.values["Ca_f"] / ca_lin < 1.4
+    # physical units: E_s = mu e a / Ca_f, G = E_s (1 + C) / (2 (1 + 2C)) = E_s / 3 at C = 1
+    es = r.physical["E_s"]
+    assert es["units"] == "uN/m" and math.isclose(es["value"], 0.4 / r.values["Ca_f"], rel_tol=1e-12)
+    assert math.isclose(r.physical["G"]["value"], es["value"] / 3.0, rel_tol=1e-12)
+    # the design gradient dD/dlog Ca_f (implicit function theorem) against central differences of
+    # two independent forward simulations (their offsets from the steady state nearly cancel)
+    h = 0.05
+    dp, dm = (D.forward_check(scene, [r.values["Ca_f"] * math.exp(s), 1.0]).deformation for s in (h, -h))
+    fd = (dp - dm) / (2 * h)
+    assert abs(r.sensitivity["Ca_f"] - fd) < 0.02 * abs(fd), (r.sensitivity, fd)
+    # the JSON record carries values with units and the forward check
+    d = json.loads(r.to_json())
+    assert d["parameters"]["Ca_f"]["designed"] and d["parameters"]["Ca_f"]["units"] == "1 (mu e a / E_s)"
+    assert d["forward_check"]["status"] == "steady_state" and "r" not in d["forward_check"]
+
+
+def test_design_for_max_tension_gives_the_softest_membrane_within_the_limit(scene):
+    # RBC-like: lysis at 10 mN/m, a = 4 um in a viscous medium (0.1 Pa s) at 3500 1/s:
+    # tension scale S = mu e a = 1.4 mN/m, limit = 7.14 S (rigid sphere: 5 S)
+    cond = D.FlowConditions(viscosity=0.1, strain_rate=3.5e3, radius_um=4.0)
+    r = D.design_for_max_tension(scene, 10e-3, conditions=cond)
+    assert r.success and r.objective == "max_tension"
+    assert math.isclose(r.target, 10e-3 / 1.4e-3, rel_tol=1e-12)
+    assert math.isclose(r.physical["max_tension"]["value"], 10.0, rel_tol=1e-6)  # mN/m at the Newton root
+    assert math.isclose(r.achieved["max_tension_scaled"], r.achieved["max_tension"] / r.values["Ca_f"], rel_tol=1e-12)
+    assert r.sensitivity["Ca_f"] > 0  # the tension grows with Ca: a softer membrane exceeds the limit
+    fc = r.forward_check
+    assert fc.status == "steady_state"
+    assert abs(fc.max_tension_mN_per_m - 10.0) < FORWARD_T_REL_TOL * 10.0, fc
+    # independent check of "smallest E_s": 10 % stiffer stays below the limit, 10 % softer exceeds it
+    stiffer = D.forward_check(scene, [r.values["Ca_f"] / 1.1, 1.0], conditions=cond)
+    softer = D.forward_check(scene, [r.values["Ca_f"] * 1.1, 1.0], conditions=cond)
+    assert stiffer.max_tension_mN_per_m < 10.0 < softer.max_tension_mN_per_m
+    assert math.isclose(r.physical["E_s"]["value"], 1.4e3 / r.values["Ca_f"], rel_tol=1e-12)  # uN/m
+
+
+# ---------------------------------------------------------------------------------------------
+# command line
+
+
+def test_cli_design_writes_the_design_and_its_forward_check(tmp_path, d_design):
+    res = _invoke("design", "--target-deformation", 0.1, "--n", 12, "--viscosity", 1e-3, "--strain-rate", 100,
+                  "--radius-um", 4, "--out", tmp_path)
+    assert res.exit_code == 0, res.output
+    assert "forward check (steady_state" in res.output and "wrote" in res.output
+    d = json.loads((tmp_path / "design.json").read_text())
+    assert d["command"] == "design" and d["objective"] == "deformation" and d["target"] == 0.1
+    assert d["options"]["n"] == 12 and d["options"]["free"] == ["Ca_f"]
+    ca = d["parameters"]["Ca_f"]["value"]
+    assert math.isclose(ca, d_design.values["Ca_f"], rel_tol=1e-6)  # same design as the API
+    assert d["physical"]["E_s"]["units"] == "uN/m" and math.isclose(d["physical"]["E_s"]["value"], 0.4 / ca,
+                                                                     rel_tol=1e-9)
+    assert abs(d["forward_check"]["deformation"] - 0.1) < FORWARD_D_TOL
+    assert d["success"] is True and d["achieved"]["deformation"] == pytest.approx(0.1, abs=1e-6)
+
+
+@pytest.mark.parametrize("args, match", [
+    ((), "give exactly one of --target-deformation D and --max-tension-mN-per-m T"),
+    (("--target-deformation", 0.1, "--max-tension-mN-per-m", 10), "give exactly one of"),
+    (("--max-tension-mN-per-m", 10), "--max-tension-mN-per-m: needs --viscosity"),
+    (("--target-deformation", 0.1, "--viscosity", 1e-3), "--strain-rate, --radius-um: needed with --viscosity"),
+    (("--target-deformation", 0.9, "--n", 12), "--target-deformation: 0.9 is out of the reachable range"),
+    (("--target-deformation", 0.1, "--free", "E_s"), "--free: expected Ca_f or Ca_f,C"),
+    (("--target-deformation", 0.1, "--n", 13), "--n: the number of intervals N must be even"),
+    (("--max-tension-mN-per-m", -1, "--viscosity", 1e-3, "--strain-rate", 100, "--radius-um", 4, "--n", 12),
+     "--max-tension-mN-per-m: the tension limit must be positive"),
+])
+def test_cli_design_bad_input_exits_2_with_the_problem_named(tmp_path, args, match):
+    res = _invoke("design", *args, "--out", tmp_path)
+    assert res.exit_code == cli.EXIT_BAD_INPUT, res.output
+    assert match in res.output
+    assert not (tmp_path / "design.json").exists()
+
+
+@pytest.mark.parametrize("args, match", [
+    ((EXAMPLES / "nope.csv", "--sigma-edge", 0.02), "nope.csv: no such file"),
+    ((CONTOUR, "--sigma-edge", 0.02, "--start", "Ca_f=-1"), "--start: expected NAME=VALUE pairs"),
+    ((CONTOUR, "--sigma-edge", 0.02, "--free", "C"), "--free: must include Ca_f"),
+    ((CONTOUR, "--sigma-edge", 0.02, "--viscosity", 1e-3), "--viscosity and --strain-rate: give both"),
+    ((CONTOUR, "--sigma-edge", "-1 um"), "sigma_edge: must be a positive length"),
+    ((CONTOUR, "--sigma-edge", 0.02, "--axis", "diagonal"), "axis: must be 'major', 'minor' or an angle"),
+])
+def test_cli_fit_bad_input_exits_2_with_the_problem_named(tmp_path, args, match):
+    res = _invoke("fit", *args, "--out", tmp_path)
+    assert res.exit_code == cli.EXIT_BAD_INPUT, res.output
+    assert match in res.output
+
+
+def test_cli_fit_refuses_a_file_without_units(tmp_path):
+    x, y = O.synthetic_contour(*F.shapes.sphere(16), 40)
+    p = tmp_path / "c.csv"
+    p.write_text("x,y\n" + "".join(f"{a},{b}\n" for a, b in zip(x, y)))
+    res = _invoke("fit", p, "--sigma-edge", 0.02, "--out", tmp_path)
+    assert res.exit_code == cli.EXIT_BAD_INPUT and "unit" in res.output
+
+
+def test_fit_report_csv_json_and_figure_content(tmp_path):
+    """The writers of `capjax fit` on a hand-made result (no solve): CSV columns and units,
+    JSON units, the figure file."""
+    contour = O.read_contour(CONTOUR)
+    obs = O.meridian_from_contour(contour, 0.02)
+    res = F.FitResult(names=("Ca_f", "C"), values={"Ca_f": 0.02, "C": 1.0}, rel_stderr={"Ca_f": 0.0035},
+                      correlation=[[1.0]], free=("Ca_f",), chi2=50.0, n_points=obs.n_points, reduced_chi2=0.7,
+                      rms_distance_um=0.012, success=True, message="converged", n_steps=5, wall_s=1.0, n_nodes=12,
+                      method="implicit", start={"Ca_f": 0.01, "C": 1.0},
+                      physical={"E_s": {"value": 20.0, "units": "uN/m", "rel_stderr": 0.0035}})
+    r, y = F.shapes.sphere(12)
+    check = D.ForwardCheck(deformation=0.0, max_tension=0.0, max_tension_scaled=0.0, status="steady_state",
+                           t_final=1.0, num_steps=1, max_rate=0.0, steady_tol=1e-5, wall_s=0.0, r=r, y=y)
+    rows = [report.csv_row(obs, res, check, frame=None)]
+    report.write_csv(tmp_path / "f.csv", rows)
+    with open(tmp_path / "f.csv") as fh:
+        got = list(csv.DictReader(fh))
+    assert tuple(got[0].keys()) == report.CSV_COLUMNS and len(got) == 1
+    assert float(got[0]["E_s_uN_per_m"]) == 20.0 and float(got[0]["Ca_f"]) == 0.02 and got[0]["C_rel_stderr"] == ""
+    assert abs(float(got[0]["radius_um"]) - 4.0) < 0.01 and got[0]["success"] == "True"
+    rec = report.cell_record(obs, res, check)
+    report.write_json(tmp_path / "f.json", {"cells": [rec]})
+    d = json.loads((tmp_path / "f.json").read_text())["cells"][0]
+    assert d["parameters"]["Ca_f"]["units"] == "1 (mu e a / E_s)" and d["observation"]["units"]["radius_um"] == "um"
+    png = report.fit_figure(tmp_path / "f.png", [(contour, obs, res, check)])
+    img = mpimg.imread(png)
+    assert img.shape[0] > 100 and img.std() > 0.01
+
+
+@pytest.mark.slow
+def test_cli_fit_of_the_example_contour_and_of_a_two_frame_pixel_file(tmp_path):
+    # the documented command (README 'Command line'), at N = 12 instead of 16
+    res = _invoke("fit", CONTOUR, "--sigma-edge", 0.02, "--viscosity", 1e-3, "--strain-rate", 100, "--n", 12,
+                  "--out", tmp_path)
+    assert res.exit_code == 0, res.output
+    stem = CONTOUR.stem
+    d = json.loads((tmp_path / f"{stem}_fit.json").read_text())
+    assert d["n_cells"] == 1 and d["all_converged"]
+    cell = d["cells"][0]
+    assert abs(cell["parameters"]["Ca_f"]["value"] / 0.02 - 1) < 0.02  # truth Ca_f = 0.02, se 0.35 %
+    assert abs(cell["physical"]["E_s"]["value"] / 20.0 - 1) < 0.02 and cell["physical"]["E_s"]["units"] == "uN/m"
+    assert abs(cell["forward_check"]["deformation"] - cell["observation"]["deformation"]) < 0.01
+    with open(tmp_path / f"{stem}_fit.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 1 and abs(float(rows[0]["E_s_uN_per_m"]) / 20 - 1) < 0.02
+    assert mpimg.imread(tmp_path / f"{stem}_fit.png").shape[0] > 100
+    # many cells: two frames in pixels (frame and time columns) -> two rows
+    res = _invoke("fit", PIXELS, "--sigma-edge", 0.02, "--viscosity", 1e-3, "--strain-rate", 100, "--n", 12,
+                  "--out", tmp_path, "--no-figure")
+    assert res.exit_code == 0, res.output
+    with open(tmp_path / f"{PIXELS.stem}_fit.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["frame"] for r in rows] == ["0", "1"] and [float(r["time_s"]) for r in rows] == [0.0, 0.5]
+    assert all(abs(float(r["Ca_f"]) / 0.02 - 1) < 0.03 for r in rows)
+    assert not (tmp_path / f"{PIXELS.stem}_fit.png").exists()
+
+
+@pytest.mark.slow
+def test_two_parameter_design_lands_on_the_target_curve(scene):
+    with pytest.warns(UserWarning, match="the designs form a family"):
+        r = D.design_for_deformation(scene, 0.1, free=("Ca_f", "C"), start={"C": 2.0})
+    assert r.success and abs(r.achieved["deformation"] - 0.1) < 1e-6
+    assert abs(r.forward_check.deformation - 0.1) < FORWARD_D_TOL
+    assert set(r.sensitivity) == {"Ca_f", "C"} and r.sensitivity["Ca_f"] > 0
+
+
+@pytest.mark.slow
+def test_field_scene_design_reaches_its_target_in_the_forward_check():
+    # DC field (periodic state at omega = 0), sphere, C = 1: D = (9/64)(5 + nu) Ca_e + O(Ca_e^2)
+    from capjax.electrostatics.applied import ElectricField
+    from capjax.electrostatics.charging import MembraneElectrics
+
+    ef = ElectricField(0.02, MembraneElectrics(0.1, 50.0, 1.0, 0.0), periodic=True)
+    scene = F.FieldScene.create(ef, rest="sphere", n=12)
+    cond = D.FieldConditions(permittivity=80.0, field_strength=1e5, radius_um=4.0)
+    r = D.design_for_deformation(scene, 0.03, free=("Ca_e",), conditions=cond)
+    assert r.success and r.free == ("Ca_e",) and abs(r.achieved["deformation"] - 0.03) < 1e-6
+    assert r.forward_check.status == "steady_state" and abs(r.forward_check.deformation - 0.03) < FORWARD_D_TOL
+    slope = 9.0 / 64.0 * 5.5
+    assert 0.7 < 0.03 / (slope * r.values["Ca_e"]) < 1.3  # near the small-deformation law
+    s = 80.0 * D.EPS0 * 4e-6 * 1e10  # eps_e eps0 a E0^2, N/m
+    assert math.isclose(r.physical["E_s"]["value"], s / r.values["Ca_e"] * 1e6, rel_tol=1e-9)
