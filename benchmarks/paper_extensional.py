@@ -292,11 +292,14 @@ tolerance used here, Tsit5 at N = 32 does not settle, and the volume drifts by 1
 `docs/convergence_discocyte.md` gives the N-dependence; N = 48 reaches the steady state.
 
 **Discocyte, C = 10.** The stiff area modulus, 5.5 E_s, makes Tsit5 step at its stability
-limit, about 10 steps per unit time at N = 24. The implicit Kvaerno5 was slower still: its
-dense Jacobian costs about 50 vector-field evaluations per step, and a single case did not
-finish in 20 minutes on the shared two cores. These cases therefore run with Tsit5 at
-N = 24. Where the strict steady tolerance is not met by t = 1000 (`end_time`), the shape
-class (biconcave or opened) is read from the final state.
+limit, about 10 steps per unit time at N = 24 (17 at N = 32). The implicit Kvaerno5 was slower
+still: its dense Jacobian costs about 50 vector-field evaluations per step. More important,
+the C = 10 discocyte is compressed (its area decreases in this flow and the stiff area modulus
+turns that into a large negative tension), and N = 24-32 under-resolve the buckling modes of the
+compressed, weakly bending membrane: the runs end in a sudden snap that capjax stops as
+`volume_lost` or `mesh_tangled`. `docs/discocyte_c10.md` has the resolution study (N = 48
+carries Ca_f = 0.03 smoothly past the point where N = 32 snaps; Ca_f = 0.05 snaps at N = 48
+too). The C = 10 threshold is therefore not reproduced yet.
 
 Figures: `docs/figures/paper_extensional_c1.png`, `_c10.png`, `_pozrikidis.png`
 (snapshots coloured by time, final shape in black, mirrored about the axis).

@@ -159,9 +159,11 @@ def write_docs(omegas, results, meta):
         "**Reading.** Below 1/t_cap the membrane charges fully and V_m takes its DC value (1.5 E0 a cos theta on "
         f"the sphere; {results['RBC rest (Evans-Fung)']['full']['max'][0]:.3f} E0 a at most on the RBC's rest shape). "
         "Above 1/t_cap it falls as 1/omega; the paper's omega = 2.5 lies above 1/t_cap, so the membrane is only "
-        "partly charged there (docs/rbc_parameters.md). With the fluids' charge relaxation (full law) V_m falls "
-        "faster again above 1/t_MW; the simplified law, which the paper uses for the RBC, misses that second "
-        f"corner, but at omega = 2.5 (omega t_MW = {meta['omega_run_te'] * meta['t_mw']:.3f}) the two agree to "
+        "partly charged there (docs/rbc_parameters.md). Above 1/t_MW the fluids act as dielectrics, and with "
+        "their charge relaxation (full law) V_m levels off at the capacitive-divider value, "
+        f"1.5/(1 + Cm (1/2 + 1/eps_r)) = {1.5 / (1 + RBC.capacitance * (0.5 + 1 / RBC.permittivity_ratio)):.2e} on "
+        "the sphere; the simplified law, which the paper uses for the RBC, keeps falling as 1/omega there, but "
+        f"at omega = 2.5 (omega t_MW = {meta['omega_run_te'] * meta['t_mw']:.3f}) the two agree to "
         f"{max(abs(r['full']['at_run']['peak'] / r['simplified']['at_run']['peak'] - 1) for r in results.values()):.1e}.",
         "",
         "**Where V_m peaks (omega = 2.5, full law).** s/L is the arc length from the north pole over the "

@@ -339,3 +339,43 @@ def test_field_scene_is_a_drop_in_and_its_gradient_matches_small_deformation_the
     assert abs(float(d) / 0.02 - slope) < 0.1 * slope
     assert abs(float(g[0]) - (2 * float(d) / 0.02 - slope)) < 0.02 * slope
     assert abs(float(g[1])) < 0.1 * slope
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("field", ["dc", "ac"])
+def test_gradient_of_a_shape_loss_in_a_field_matches_central_differences(field):
+    # Issue 3: the misfit of the steady shape in a DC field (sigma_r = 10, full traction at
+    # omega = 0) and in the paper's AC field (RBC groups, omega Cm = 2.5, cycle-averaged
+    # traction), with respect to log Ca_e (i.e. E_s) and log C, by the implicit derivative,
+    # against central differences of the whole solve (trajectory + Newton polish). Sphere at
+    # N = 12, Ca_e = 0.2 (DC: D ~ 0.15), observation = the steady shape at 1.1 Ca_e, C = 2.
+    # h = 1e-4: truncation ~1e-8 relative; Newton converged to ~1e-13 so its noise/h ~1e-9.
+    # The tolerance 1e-4 relative leaves room for the filter-frozen top modes (1e-5 at N = 12
+    # in the flow test above).
+    from capjax.electrostatics.applied import ElectricField
+    from capjax.electrostatics.charging import MembraneElectrics
+
+    if field == "dc":
+        ef = ElectricField(0.2, MembraneElectrics(10.0, 50.0, 1.0, 0.0), periodic=True)
+        ca = 0.2
+    else:
+        ef = ElectricField(1.0, MembraneElectrics(1.054, 282.0, 0.6, 6.75e-7), omega=2.5 / 282.0, periodic=True)
+        ca = 1.0
+    scene = F.FieldScene.create(ef, rest="sphere", n=12)
+    st = eqx.filter_jit(lambda th, sc: F.steady_state(sc, th))(jnp.asarray([1.1 * ca, 2.0]), scene)
+    assert bool(st.ok)
+    assert abs(float(capjax.deformation(st.r, st.y))) > 0.02  # the loss sees a real deformation
+    x, y = O.synthetic_contour(np.asarray(st.r), np.asarray(st.y), 80, radius_um=4.0)
+    obs = M.ObservedPoints.of(O.meridian_from_contour(O.contour_from_arrays(x, y, "um"), 0.02))
+    p = jnp.log(jnp.asarray([ca, 1.0]))
+
+    def loss(q, sc, d):
+        return jnp.sum(F.shape_residuals(sc, d, jnp.exp(q))[0] ** 2)
+
+    g = np.asarray(eqx.filter_jit(lambda p, sc, d: jax.jacfwd(loss)(p, sc, d))(p, scene, obs))
+    f = eqx.filter_jit(loss)
+    h = 1e-4
+    for k in range(2):
+        e = jnp.zeros(2).at[k].set(h)
+        fd = (float(f(p + e, scene, obs)) - float(f(p - e, scene, obs))) / (2 * h)
+        assert abs(g[k] - fd) < 1e-4 * np.abs(g).max(), (field, k, g[k], fd)
