@@ -67,12 +67,14 @@ class Segment(eqx.Module):
 
 def integrate_segment(model: CapsuleModel, state: State, t0, t1, dt0, *, solver: str = "tsit5", rtol: float = 1e-6,
                       atol: float = 1e-8, dt: float | None = None, max_steps: int = 20000, steady_tol: float = 1e-5,
-                      pole_gap: float = 0.05, spacing_ratio: float = 0.05) -> Segment:
+                      pole_gap: float = 0.05, spacing_ratio: float = 0.05,
+                      volume_limit: float = events.VOLUME_LIMIT) -> Segment:
     """Integrate from `state` at `t0` to `t1` (or the first event), first trying the step
     `dt0` (adaptive solvers; Euler steps by the fixed `dt`). Jit it with the options static
     and `t0, t1, dt0` as arrays: one compile serves every segment."""
     vf = lambda t, y, args: model.vector_field(t, y, args)  # noqa: E731
-    conds = events.make_conditions(vf, steady_tol, pole_gap, spacing_ratio, volume0=model.rest_volume)
+    conds = events.make_conditions(vf, steady_tol, pole_gap, spacing_ratio, volume0=model.rest_volume,
+                                   volume_limit=volume_limit)
     controller = diffrax.ConstantStepSize() if solver == "euler" else diffrax.PIDController(rtol=rtol, atol=atol)
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(vf), _solver(solver), t0, t1, dt if solver == "euler" else dt0, state,
@@ -277,7 +279,7 @@ def run_scene(
         path.parent.mkdir(parents=True, exist_ok=True)
     scales = None if scene.physical is None else dict(scene.physical.scales)
     opts = dict(solver=scene.solver, rtol=scene.rtol, atol=scene.atol, dt=scene.dt, max_steps=scene.max_steps,
-                steady_tol=scene.steady_tol)
+                steady_tol=scene.steady_tol, volume_limit=scene.volume_limit)
     stages = _STAGES[scene.solver]
 
     status, steps, evals, k = RUNNING, prev_steps, prev_evals, 0

@@ -69,7 +69,7 @@ _KNOWN = {
     "membrane": {"law", "C", "young_modulus", "shear_modulus", "tension", "kappa_b", "c0"},
     "flow": {"kind", "Ca_f", "viscosity_ratio", "kinematic_factor"},
     "electric": set(ELECTRIC_FIELDS),
-    "run": {"t_end", "save_every", "solver", "rtol", "atol", "dt", "steady_tol", "max_steps"},
+    "run": {"t_end", "save_every", "solver", "rtol", "atol", "dt", "steady_tol", "max_steps", "volume_limit"},
     "physical": set(units.QUANTITIES),
 }
 # TOML (table, key) -> Scene field, where the names differ
@@ -132,6 +132,7 @@ class Scene:
     dt: float | None = None
     steady_tol: float = 1e-5
     max_steps: int = 20000
+    volume_limit: float = 0.05  # stop as `volume_lost` beyond this relative volume drift
     # [electric]: all None in a scene without a field (see the module docstring)
     Ca_e: float | None = None
     sigma_r: float | None = None
@@ -233,6 +234,7 @@ class Scene:
         check_range("run.rtol", self.rtol, 1e-14, 1.0)
         check_range("run.atol", self.atol, 0.0, 1.0, lo_open=True)
         check_range("run.steady_tol", self.steady_tol, 0.0, None, lo_open=True)
+        check_range("run.volume_limit", self.volume_limit, 0.0, 1.0, lo_open=True)
         if self.dt is not None:
             check_range("run.dt", self.dt, 0.0, self.t_end, lo_open=True)
         if self.solver == "euler" and self.dt is None:

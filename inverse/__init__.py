@@ -12,7 +12,7 @@ See docs/inverse.md.
 
 import capjax as _capjax  # noqa: F401  (enables float64)
 
-from . import fit, misfit, observe  # noqa: E402  (the modules; `fit.fit` is the fitting function)
+from . import design, fit, misfit, observe, synthetic  # noqa: E402  (the modules; `fit.fit` is the fitting function)
 
 from .fit import (  # noqa: E402
     ExtensionalFlowScene,
@@ -27,6 +27,10 @@ from .observe import (  # noqa: E402
     Contour,
     Observation,
     contour_from_arrays,
+    contour_from_image,
+    contour_from_mask,
+    observation_from_image,
+    read_image,
     meridian_from_contour,
     read_observation,
     read_contour,
@@ -37,7 +41,8 @@ from .observe import (  # noqa: E402
 
 __all__ = [
     "Contour", "ExtensionalFlowScene", "FieldScene", "FitResult", "ObservedPoints", "Observation", "closest_points",
-    "contour_from_arrays", "fit", "meridian_from_contour", "misfit", "observation_residuals", "observe",
+    "contour_from_arrays", "contour_from_image", "contour_from_mask", "design", "fit", "observation_from_image",
+    "read_image", "synthetic", "meridian_from_contour", "misfit", "observation_residuals", "observe",
     "read_observation",
     "read_contour", "read_contours", "rms_distance", "shape_residuals", "small_deformation_start", "steady_state",
     "synthetic_contour", "validate_closed_contour",

@@ -29,11 +29,12 @@ def test_volume_conserved_discocyte():
 
 
 def test_poles_merging_is_a_named_event_with_trajectory_kept():
-    # a drop (no elastic resistance) in biaxial compression flattens until its poles meet
-    # (under-resolved at N = 16: its volume drifts by 21 % before they do)
+    # a drop (no elastic resistance) in biaxial compression flattens until its poles meet. Its
+    # volume drifts by 21 % at N = 16 (more than 5 % at N = 24 too) before they do, so with the
+    # default volume limit it stops as volume_lost; the limit is raised here to test the pole event
     r, y = capjax.evans_fung(16)
     model = capjax.CapsuleModel.create(r, y, capjax.ConstantTension(0.2), capjax.Extensional(-0.5))
-    traj = eqx.filter_jit(simulate)(model, 50.0, jnp.linspace(0.1, 50.0, 20))
+    traj = eqx.filter_jit(simulate)(model, 50.0, jnp.linspace(0.1, 50.0, 20), volume_limit=0.5)
     assert traj.status() == "poles_merging"
     assert "poles approached" in traj.diagnosis()
     valid = np.isfinite(np.asarray(traj.ts))
@@ -121,9 +122,20 @@ def test_lost_volume_is_a_named_stop():
     r, y = capjax.sphere(16)
     v0 = 4.0 * np.pi / 3.0
     cond = events.make_conditions(lambda t, s, a: s, 1e-6, 0.05, 0.05, volume0=v0)[events.REASONS.index(events.VOLUME_LOST)]
-    # the volume is conserved by the physics; the default limit (50 %) catches only a catastrophic
-    # failure (a buckled membrane without bending collapsed to -100 %, docs/paper_extensional.md);
-    # the under-resolved collapsing drop above (21 %) is still reported as poles merging
-    assert not bool(cond(0.0, capjax.State(r=r * 1.2, y=y), None))  # V = 1.44 V0
-    assert bool(cond(0.0, capjax.State(r=r * 1.25, y=y), None))  # V = 1.56 V0
+    # the volume is conserved by the physics: the default limit, 5 %, lies between the drift of
+    # resolved runs (1e-5 to 1e-2) and that of under-resolved ones that still look plausible
+    # (14-38 %, docs/stiff_matrix.md)
+    assert not bool(cond(0.0, capjax.State(r=r * 1.02, y=y), None))  # V = 1.0404 V0
+    assert bool(cond(0.0, capjax.State(r=r * 1.03, y=y), None))  # V = 1.0609 V0
     assert "volume" in events.DIAGNOSIS[events.VOLUME_LOST]
+
+
+def test_under_resolved_run_stops_as_volume_lost_not_a_wrong_shape():
+    # docs/stiff_matrix.md: a sphere at Ca_f = 0.1 at N = 16 ran to its end time with the volume
+    # 14 % up (a plausible, wrong shape); N = 24 is steady with a drift of 2.4e-4
+    r, y = capjax.sphere(12)
+    model = capjax.CapsuleModel.create(r, y, capjax.Skalak.from_young(1.0, 1.0), capjax.Extensional(0.1))
+    traj = eqx.filter_jit(simulate)(model, 60.0, jnp.linspace(1.0, 60.0, 12), max_steps=4000)
+    assert traj.status() == "volume_lost", traj.status()
+    v = capjax.volume(capjax.geometry(traj.state_final.r, traj.state_final.y))
+    assert abs(float(v) / model.rest_volume - 1.0) > 0.05

@@ -264,3 +264,34 @@ def test_pressure_gradient_lambda1_shape():
     fd = (vg(jnp.asarray(t0 + eps))[0] - vg(jnp.asarray(t0 - eps))[0]) / (2 * eps)
     assert np.isfinite(float(gr))
     np.testing.assert_allclose(gr, fd, rtol=1e-6)
+
+
+def test_reported_pressure_is_filtered_like_the_velocity():
+    # capsule_pressure filters the traction jump with the velocity's spectral filter.
+    # (a) On a deformed discocyte (Skalak, stretched by 5 %) the filter changes the pressure by
+    #     the traction's own truncation error, which converges spectrally: measured 1.7e-2,
+    #     2.6e-3, 6.6e-5, 1.7e-6 relative at N = 24, 32, 48, 64; asserted: below 1e-4 at
+    #     N = 48 and falling by more than 10 from N = 32 to 48.
+    # (b) A node-to-node sawtooth of 1e-5 in the positions (the top mode, as on marginally
+    #     resolved shapes) reaches the traction amplified ~N^2 and moves the unfiltered pressure
+    #     by 1.5e-2; filtered, by 4.7e-3 (asserted: less than half). What is left is the sawtooth's
+    #     effect on the geometry itself (curvatures, normals), which the filter does not touch.
+    from capjax import CapsuleModel, Skalak, State
+
+    def pressures(r0, y0, r, y, filt):
+        model = CapsuleModel.create(r0, y0, Skalak.from_young(1.0, 1.0), filter_velocity=filt)
+        return eqx.filter_jit(capsule_pressure)(model, State(r=jnp.asarray(r), y=jnp.asarray(y)))
+
+    change = {}
+    for n in (32, 48):
+        r0, y0 = shapes.evans_fung(n)
+        r, y = 1.05 * r0, y0 / 1.05**2
+        pf, pu = pressures(r0, y0, r, y, True), pressures(r0, y0, r, y, False)
+        change[n] = float(jnp.max(jnp.abs(pf.outside - pu.outside)) / jnp.max(jnp.abs(pu.outside)))
+    assert change[48] < 1e-4 and change[32] > 10 * change[48], change
+    saw = 1e-5 * (-1.0) ** np.arange(49)
+    qf = pressures(r0, y0, r + saw * np.sin(np.pi * np.arange(49) / 48), y, True)
+    qu = pressures(r0, y0, r + saw * np.sin(np.pi * np.arange(49) / 48), y, False)
+    dev_u = float(jnp.max(jnp.abs(qu.outside - pu.outside)))
+    dev_f = float(jnp.max(jnp.abs(qf.outside - pf.outside)))
+    assert dev_u > 1e-3 and dev_f < 0.5 * dev_u, (dev_u, dev_f)

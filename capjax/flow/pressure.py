@@ -245,13 +245,25 @@ def _membrane_pressure(plan, geo, jump, velocity, lam, p_inf, unit: bool) -> Mem
 
 def capsule_pressure(model, state, tr=None) -> MembranePressure:
     r"""`membrane_pressure` for a `CapsuleModel` state: tractions from the model, the
-    unfiltered boundary-integral velocity for $\lambda\ne1$, $p^\infty$ from the far field."""
+    boundary-integral velocity for $\lambda\ne1$, $p^\infty$ from the far field.
+
+    Where the model filters its velocity (`filter_velocity`, the default), the traction jump
+    is passed through the same spectral filter first. The traction holds second derivatives of
+    the node positions, so the top modes of a marginally resolved shape (spectral tail ~1e-3)
+    reach it amplified by ~N^2 as a node-to-node sawtooth of order one, which the dynamics
+    never see (the filter removes them from the velocity); filtered, the pressure is the one
+    of the motion the model computes. The change is of the size of the traction's own
+    truncation error and converges spectrally: 2.6e-3, 6.6e-5, 1.7e-6 relative on a deformed
+    discocyte at N = 32, 48, 64 (tests/test_pressure.py)."""
     tr = model.tractions(state) if tr is None else tr
     geo = tr.geo
+    jump = tr.jump
+    if model.filter_velocity:
+        jump = jnp.stack([spectral.lowpass(jump[:, 0], ODD), spectral.lowpass(jump[:, 1], EVEN)], -1)
     lam = model.viscosity_ratio
     u = None
     if not is_unit_ratio(lam):
         u_inf = model.farfield.velocity(state.r, state.y)
-        u = interface_velocity(model.plan, geo, tr.jump, u_inf, lam)
+        u = interface_velocity(model.plan, geo, jump, u_inf, lam)
     p_inf = farfield_pressure(model.farfield, state.r, state.y)
-    return membrane_pressure(model.plan, geo, tr.jump, u, lam, p_inf)
+    return membrane_pressure(model.plan, geo, jump, u, lam, p_inf)

@@ -19,6 +19,10 @@ NONFINITE = "nonfinite_state"
 RESOLUTION_LOST = "resolution_lost"
 VOLUME_LOST = "volume_lost"
 REASONS = (STEADY, POLES_MERGING, MESH_TANGLED, NONFINITE, RESOLUTION_LOST, VOLUME_LOST)
+# The volume is conserved by the physics; its drift measures the discretisation's failure. 5 %:
+# resolved runs drift by 1e-5 to 1e-2 (docs/paper_extensional.md), while under-resolved ones give
+# plausible-looking shapes with the volume off by 14-38 % (docs/stiff_matrix.md).
+VOLUME_LIMIT = 0.05
 
 DIAGNOSIS = {
     STEADY: "reached a steady state (max |dx/dt| below the tolerance)",
@@ -29,7 +33,7 @@ DIAGNOSIS = {
     RESOLUTION_LOST: "the shape's spectrum stopped decaying (its top quarter above 75 % of the leading coefficient by default, a flat spectrum): "
     "the membrane wrinkles or buckles below the node spacing (compressive tensions with too little bending "
     "rigidity) or N is too small; the shape past this point is not resolved: rerun at a larger N or with bending",
-    VOLUME_LOST: "the enclosed volume, conserved by the physics, drifted by more than the limit (50 % by default: only a catastrophic failure): "
+    VOLUME_LOST: "the enclosed volume, conserved by the physics, drifted by more than the limit (5 % by default; `volume_limit`): "
     "the discretisation has failed (an unresolved or unstable shape, e.g. a buckling membrane without bending "
     "rigidity); rerun at a larger N or with bending",
     "max_steps": "the step size collapsed or the run needs more steps (max_steps reached)",
@@ -39,7 +43,7 @@ DIAGNOSIS = {
 
 
 def make_conditions(vector_field, steady_tol: float, pole_gap: float, spacing_ratio: float,
-                    resolution_limit: float = 0.75, volume0=None, volume_limit: float = 0.5):
+                    resolution_limit: float = 0.75, volume0=None, volume_limit: float = VOLUME_LIMIT):
     """The event conditions, in the order of `REASONS` (`volume0`: the rest volume; None turns the
     volume check off)."""
 

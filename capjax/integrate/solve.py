@@ -82,6 +82,7 @@ def simulate(
     steady_tol: float | None = 1e-6,
     pole_gap: float = 0.05,
     spacing_ratio: float = 0.05,
+    volume_limit: float = events.VOLUME_LIMIT,
     adjoint=None,
     progress: bool = False,
 ) -> Trajectory:
@@ -99,7 +100,7 @@ def simulate(
     ts = jnp.asarray([] if saveat is None else saveat, dtype=jnp.float64)
     vf = lambda t, y, args: model.vector_field(t, y, args)  # noqa: E731
     conds = events.make_conditions(vf, np.inf if steady_tol is None else steady_tol, pole_gap, spacing_ratio,
-                                   volume0=model.rest_volume)
+                                   volume0=model.rest_volume, volume_limit=volume_limit)
     if steady_tol is None:
         conds = [lambda t, y, args, **kw: jnp.array(False)] + conds[1:]
     if solver == "euler":
