@@ -2,7 +2,6 @@
 
     capjax run examples/discocyte_C10_Ca0.03.toml --n 48 --out benchmarks/results/c10_N48
     capjax run examples/discocyte_C10_Ca0.05.toml --n 48 --out benchmarks/results/c10_N48
-    capjax run examples/discocyte_C10_Ca0.05.toml --n 64 --out benchmarks/results/c10_N64
     python benchmarks/discocyte_c10.py          # tabulates every benchmarks/results/c10_N*/*.nc
 
 (`--resume` continues an interrupted run; N = 32 comes from `paper_extensional.py --only
@@ -103,12 +102,13 @@ def main():
         "",
         "**Resolution.** At Ca_f = 0.03 the N = 32 run snaps at t of about 45 while the spectral tail, "
         "3e-6 at the start, grows steadily to 8e-3 before it; at N = 48 the same scene evolves smoothly "
-        "(tail about 4e-4) past that time. At Ca_f = 0.05 (more compression) N = 48 snaps too; the N = 64 "
-        "row, where present, says whether more resolution carries it through. A threshold study at C = 10 "
-        "therefore needs N >= 48, and the time to a steady state (several hundred t_H, as at C = 1) costs "
-        "about 10^4 Tsit5 steps there: tens of minutes per case on two unloaded cores (vector-field cost, "
-        "docs/vector_field_cost.md). The paper gives no resolution; its fixed-step Euler may damp or skip the "
-        "buckling mode.",
+        "(tail about 4e-4) and is still biconcave at t = 400 (the N = 48 row: dimple 0.49, D creeping up by "
+        "about 1e-4 per unit time, not steady to the scene's 1e-5), as the paper has it below its threshold "
+        "near 0.04. At Ca_f = 0.05 (more compression) N = 48 snaps too; an N = 64 run reached t of about 10 "
+        "in 25 minutes on the loaded cores and was stopped, so the opened side of the threshold is not "
+        "established. A threshold study at C = 10 therefore needs N >= 64 at the larger Ca_f, about 10^4 "
+        "Tsit5 steps per case: hours on two cores at the present vector-field cost (docs/vector_field_cost.md). "
+        "The paper gives no resolution; its fixed-step Euler may damp or skip the buckling mode.",
         "",
     ]
     (ROOT / "docs" / "discocyte_c10.md").write_text("\n".join(lines))
