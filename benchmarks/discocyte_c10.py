@@ -103,7 +103,7 @@ def main():
         "**Resolution.** At Ca_f = 0.03 the N = 32 run snaps at t of about 45 while the spectral tail, "
         "3e-6 at the start, grows steadily to 8e-3 before it; at N = 48 the same scene evolves smoothly "
         "(tail about 4e-4) and is still biconcave at t = 400 (the N = 48 row: dimple 0.49, D creeping up by "
-        "about 1e-4 per unit time, not steady to the scene's 1e-5), as the paper has it below its threshold "
+        "about 2e-5 per unit time (0.056 at t = 120), not steady to the scene's 1e-5), as the paper has it below its threshold "
         "near 0.04. At Ca_f = 0.05 (more compression) N = 48 snaps too; an N = 64 run reached t of about 10 "
         "in 25 minutes on the loaded cores and was stopped, so the opened side of the threshold is not "
         "established. A threshold study at C = 10 therefore needs N >= 64 at the larger Ca_f, about 10^4 "
