@@ -18,6 +18,7 @@ from .fit import (  # noqa: E402
     ExtensionalFlowScene,
     FieldScene,
     FitResult,
+    residual_correlation_factor,
     shape_residuals,
     small_deformation_start,
     steady_state,
@@ -42,7 +43,7 @@ from .observe import (  # noqa: E402
 __all__ = [
     "Contour", "ExtensionalFlowScene", "FieldScene", "FitResult", "ObservedPoints", "Observation", "closest_points",
     "contour_from_arrays", "contour_from_image", "contour_from_mask", "design", "fit", "observation_from_image",
-    "read_image", "synthetic", "meridian_from_contour", "misfit", "observation_residuals", "observe",
+    "read_image", "residual_correlation_factor", "synthetic", "meridian_from_contour", "misfit", "observation_residuals", "observe",
     "read_observation",
     "read_contour", "read_contours", "rms_distance", "shape_residuals", "small_deformation_start", "steady_state",
     "synthetic_contour", "validate_closed_contour",

@@ -70,6 +70,27 @@ FAILED_RESIDUAL = 1.0e3  # residual (in noise units) returned where the forward 
 CORRELATION_LIMIT = 0.95
 C_REL_ERROR_LIMIT = 0.5
 GN_STEP_LIMIT = 0.1  # a converged fit's Gauss-Newton step, in standard errors of each parameter
+CORRELATION_FACTOR_LIMIT = 1.3  # warn when correlated residuals make the standard errors this much too small
+
+
+def residual_correlation_factor(rho: np.ndarray, max_lag: int = 25) -> float:
+    r"""Variance inflation of a least-squares estimate by residuals correlated along the meridian,
+    $f=\sqrt{1+2\sum_{k\ge1}\hat\rho_k}$: the integrated autocorrelation, as in an effective sample
+    size, summed while positive (Geyer 1992's initial positive sequence), at most `max_lag`.
+    About 1 for independent edge noise; 1.2-2.2 for edges extracted from images, whose noise is
+    correlated over a few pixels (docs/inverse_recovery.md), where the nominal standard errors are
+    too small by about f."""
+    x = np.asarray(rho, float) - np.mean(rho)
+    c0 = float(np.dot(x, x))
+    if c0 == 0.0:
+        return 1.0
+    tot = 1.0
+    for k in range(1, min(max_lag, x.size - 1) + 1):
+        ck = float(np.dot(x[:-k], x[k:])) / c0
+        if ck <= 0:
+            break
+        tot += 2.0 * ck
+    return math.sqrt(tot)
 
 
 def _gauss_newton_step_in_se(jac: np.ndarray, rho: np.ndarray) -> float:
@@ -453,6 +474,7 @@ class FitResult:
     warnings: list[str] = dataclasses.field(default_factory=list)
     starts_tried: list[dict] = dataclasses.field(default_factory=list)
     gauss_newton_step_in_se: float = math.nan  # ~0 at a minimum (see GN_STEP_LIMIT)
+    residual_correlation_factor: float = math.nan  # ~1 for independent noise (see residual_correlation_factor)
 
     def to_dict(self) -> dict:
         units = {"Ca_f": "1 (mu e a / E_s)", "Ca_e": "1 (eps_e eps0 a E0^2 / E_s)", "C": "1"}
@@ -557,7 +579,7 @@ def _lm_runner(method: str, idx: tuple[int, ...], max_steps: int, rtol: float, a
 def fit(obs: Observation, scene: _SceneBase, *, starts: list[dict] | None = None, free: tuple[str, ...] | None = None,
         method: str = "implicit", max_steps: int = 40, rtol: float = 1e-4, atol: float = 1e-4,
         viscosity: float | None = None, strain_rate: float | None = None,
-        scale_by_residuals: bool = False, restarts: int = 3) -> FitResult:
+        scale_by_residuals: bool = False, correlated_noise: bool = False, restarts: int = 3) -> FitResult:
     """Levenberg–Marquardt fit of the steady shape of `scene` to `obs`.
 
     - `starts`: list of dicts {name: value} (physical values; missing names default to the
@@ -568,6 +590,8 @@ def fit(obs: Observation, scene: _SceneBase, *, starts: list[dict] | None = None
     - `viscosity` (Pa s) and `strain_rate` (1/s): give E_s and G in physical units.
     - `scale_by_residuals`: multiply the covariance by chi2/(M-k), i.e. estimate sigma
       from the residuals instead of trusting sigma_edge.
+    - `correlated_noise`: multiply the covariance by f^2, f = `residual_correlation_factor` of
+      the residuals at the estimate (always reported; a warning above CORRELATION_FACTOR_LIMIT).
     - `restarts`: LM is restarted from where it stopped (fresh trust region) while the
       Gauss–Newton step there exceeds `GN_STEP_LIMIT` standard errors; the result is
       flagged not converged if it still does."""
@@ -627,6 +651,7 @@ def fit(obs: Observation, scene: _SceneBase, *, starts: list[dict] | None = None
     jac = np.asarray(jac)
     warn = []
     cov = None
+    fcorr = math.nan
     rel: dict[str, float] = {}
     corr = [[math.nan] * k for _ in range(k)]
     if bool(ok):
@@ -638,6 +663,12 @@ def fit(obs: Observation, scene: _SceneBase, *, starts: list[dict] | None = None
             warn.append("J^T J is singular: the parameters are not identifiable from this data")
         if scale_by_residuals:
             cov = cov * red
+        fcorr = residual_correlation_factor(np.asarray(rho))
+        if correlated_noise:
+            cov = cov * fcorr**2
+        elif fcorr > CORRELATION_FACTOR_LIMIT:
+            warn.append(f"the residuals are correlated along the contour (f = {fcorr:.2f}): the standard errors "
+                        "are too small by about f (image edge noise?); try correlated_noise=True")
         sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
         rel = {name: float(sd[i]) for i, name in enumerate(free)}
         cm = cov / np.outer(sd, sd)
@@ -670,6 +701,7 @@ def fit(obs: Observation, scene: _SceneBase, *, starts: list[dict] | None = None
                      if bool(ok) else math.nan, success=success, message=_result_message(result),
                      n_steps=int(nsteps), wall_s=wall, n_nodes=scene.n, method=method,
                      start={kk: float(v) for kk, v in s.items()}, physical=phys, warnings=warn, starts_tried=tried,
+                     residual_correlation_factor=fcorr,
                      gauss_newton_step_in_se=gn)
 
 

@@ -205,6 +205,19 @@ def test_failed_forward_solve_gives_a_large_constant_residual_not_a_crash():
     assert np.all(np.asarray(rho) == F.FAILED_RESIDUAL)
 
 
+def test_residual_correlation_factor_is_one_for_white_noise_and_the_ar1_value_for_correlated_noise():
+    # f^2 = 1 + 2 sum_k rho_k: 1 for independent residuals; (1 + phi)/(1 - phi) for AR(1) noise
+    # (phi = 0.6: f = 2). M = 4000: sampling error of the lag correlations ~1/sqrt(M) = 0.016 each,
+    # summed over the ~10 lags that stay positive: 5 % on f, asserted 10 %.
+    rng = np.random.default_rng(1)
+    white = rng.normal(size=4000)
+    assert abs(F.residual_correlation_factor(white) - 1.0) < 0.05
+    ar = np.zeros(4000)
+    for i in range(1, ar.size):
+        ar[i] = 0.6 * ar[i - 1] + white[i]
+    assert abs(F.residual_correlation_factor(ar) / 2.0 - 1.0) < 0.1
+
+
 # ---------------------------------------------------------------------------------------------
 # gradients of the steady shape (slow: compile the solve and its derivatives)
 
@@ -289,6 +302,7 @@ def test_recovers_capillary_number_from_a_noisy_synthetic_shape(synthetic_observ
     assert abs(res.values["Ca_f"] / 0.02 - 1.0) < 3 * se + 1e-3, res.summary()
     assert 0.5 < res.reduced_chi2 < 1.5  # the noise model is right (sigma = sigma_edge / sqrt 2)
     assert res.gauss_newton_step_in_se < F.GN_STEP_LIMIT
+    assert res.residual_correlation_factor < F.CORRELATION_FACTOR_LIMIT  # independent synthetic edge noise
     # E_s = mu e a / Ca_f = 1e-3 * 100 * 4e-6 / 0.02 = 20 uN/m (a measured from the contour)
     assert res.physical["E_s"]["value"] == pytest.approx(20.0, rel=3 * se + 1e-3)
     assert res.physical["E_s"]["units"] == "uN/m"
