@@ -79,6 +79,7 @@ class CapsuleModel(eqx.Module):
     kinematic_factor: float | Float[Array, ""]
     filter_velocity: bool = eqx.field(static=True)
     electric: ElectricField | None = None
+    conserve_volume: bool = eqx.field(static=True, default=True)
 
     @classmethod
     def create(
@@ -93,6 +94,7 @@ class CapsuleModel(eqx.Module):
         filter_velocity: bool = True,
         quadrature: QuadratureRule | None = None,
         electric: ElectricField | None = None,
+        conserve_volume: bool = True,
     ) -> "CapsuleModel":
         check_range("viscosity_ratio lambda", viscosity_ratio, 1e-3, 1e3)
         check_range("kinematic_factor k_f", kinematic_factor, 0.0, None, lo_open=True)
@@ -109,6 +111,7 @@ class CapsuleModel(eqx.Module):
             kinematic_factor=kinematic_factor,
             filter_velocity=filter_velocity,
             electric=electric,
+            conserve_volume=conserve_volume,
         )
 
     @property
@@ -147,6 +150,8 @@ class CapsuleModel(eqx.Module):
         if not self.law.is_elastic:
             un = u[:, 0] * tr.geo.n_r + u[:, 1] * tr.geo.n_y
             u = jnp.stack([un * tr.geo.n_r, un * tr.geo.n_y], -1)
+        if self.conserve_volume:
+            u = remove_net_flux(tr.geo, u)
         return u
 
     def vector_field(self, t, state: State, args=None) -> State:
@@ -154,6 +159,25 @@ class CapsuleModel(eqx.Module):
         u = self.kinematic_factor * self.velocity(state, tr)
         u_y = u[:, 1] - centroid_velocity(tr.geo, u)
         return State(r=u[:, 0].at[0].set(0.0).at[-1].set(0.0), y=u_y, charge=tr.charge_rate)
+
+
+def remove_net_flux(geo: Geometry, u: Float[Array, "n1 2"]) -> Float[Array, "n1 2"]:
+    r"""$\mathbf u-\bar u_n\mathbf n$ with $\bar u_n=\oint\mathbf u\cdot\mathbf n\,dS/A$: the velocity with no net
+    flux through the membrane, so the enclosed volume is conserved exactly.
+
+    The interior is incompressible at any $\lambda$, so the exact flux is zero; the discrete one
+    is the quadrature error of the boundary integral plus what the velocity filter removes
+    (at N = 16 the filter alone lets an under-resolved drop gain 22 % of its volume by t = 2).
+    A uniform normal correction is the standard remedy (e.g. Freund, Annu. Rev. Fluid Mech. 46,
+    2014, for volume-conserving capsule and cell simulations); it is of the size of the
+    discretisation error (sphere at Ca_f = 0.1, N = 24: steady D equal to 4 digits with and
+    without it; at N = 16 it turns a run that drifted to a wrong shape, +5 % volume by t = 300,
+    into a steady state 0.13 % from the N = 24 value). On by default
+    (`CapsuleModel.create(..., conserve_volume=False)` turns it off)."""
+    w = 2.0 * jnp.pi * jnp.asarray(spectral.odd_integral_weights(geo.n)) * geo.r * geo.s_t
+    un = u[:, 0] * geo.n_r + u[:, 1] * geo.n_y
+    mean = jnp.sum(w * un) / jnp.sum(w)
+    return u - mean * jnp.stack([geo.n_r, geo.n_y], -1)
 
 
 def centroid_velocity(geo: Geometry, u: Float[Array, "n1 2"]) -> Float[Array, ""]:

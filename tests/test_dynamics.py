@@ -10,17 +10,18 @@ import capjax
 from capjax.integrate.solve import simulate
 
 
-def _model(n=12, ca=0.02, C=1.0, shape="sphere", law=None, lam=1.0, bending=None):
+def _model(n=12, ca=0.02, C=1.0, shape="sphere", law=None, lam=1.0, bending=None, conserve_volume=True):
     r, y = capjax.sphere(n) if shape == "sphere" else capjax.evans_fung(n)
     law = capjax.Skalak.from_young(1.0, C) if law is None else law
-    return capjax.CapsuleModel.create(r, y, law, capjax.Extensional(ca), bending, viscosity_ratio=lam)
+    return capjax.CapsuleModel.create(r, y, law, capjax.Extensional(ca), bending, viscosity_ratio=lam,
+                                      conserve_volume=conserve_volume)
 
 
 def test_volume_conserved_discocyte():
-    # lambda = 1: the single layer is divergence free, so volume drift measures the
-    # quadrature error only. Discocyte, Ca_f = 0.1, t in [0, 5]: measured 1.3e-5 at N = 48
-    # (4e-4 at N = 24, where the rim is under-resolved): the drift is a resolution indicator.
-    model = _model(48, 0.1, shape="discocyte", bending=capjax.Bending(1e-3))
+    # lambda = 1: the single layer is divergence free, so without the net-flux correction the
+    # volume drift measures the quadrature error only. Discocyte, Ca_f = 0.1, t in [0, 5]:
+    # measured 1.3e-5 at N = 48 (4e-4 at N = 24, where the rim is under-resolved).
+    model = _model(48, 0.1, shape="discocyte", bending=capjax.Bending(1e-3), conserve_volume=False)
     traj = eqx.filter_jit(simulate)(model, 5.0, jnp.array([1.0, 2.5]), steady_tol=None)
     assert traj.status() == "end_time"
     v0 = float(capjax.volume(capjax.geometry(model.rest.r, model.rest.y)))
@@ -29,12 +30,12 @@ def test_volume_conserved_discocyte():
 
 
 def test_poles_merging_is_a_named_event_with_trajectory_kept():
-    # a drop (no elastic resistance) in biaxial compression flattens until its poles meet. Its
-    # volume drifts by 21 % at N = 16 (more than 5 % at N = 24 too) before they do, so with the
-    # default volume limit it stops as volume_lost; the limit is raised here to test the pole event
+    # a drop (no elastic resistance) in biaxial compression flattens until its poles meet
+    # (under-resolved at N = 16: without the net-flux correction its volume drifts by 21 % first
+    # and the run stops as volume_lost; with it, by 1.4 %)
     r, y = capjax.evans_fung(16)
     model = capjax.CapsuleModel.create(r, y, capjax.ConstantTension(0.2), capjax.Extensional(-0.5))
-    traj = eqx.filter_jit(simulate)(model, 50.0, jnp.linspace(0.1, 50.0, 20), volume_limit=0.5)
+    traj = eqx.filter_jit(simulate)(model, 50.0, jnp.linspace(0.1, 50.0, 20))
     assert traj.status() == "poles_merging"
     assert "poles approached" in traj.diagnosis()
     valid = np.isfinite(np.asarray(traj.ts))
@@ -132,10 +133,22 @@ def test_lost_volume_is_a_named_stop():
 
 def test_under_resolved_run_stops_as_volume_lost_not_a_wrong_shape():
     # docs/stiff_matrix.md: a sphere at Ca_f = 0.1 at N = 16 ran to its end time with the volume
-    # 14 % up (a plausible, wrong shape); N = 24 is steady with a drift of 2.4e-4
-    r, y = capjax.sphere(12)
-    model = capjax.CapsuleModel.create(r, y, capjax.Skalak.from_young(1.0, 1.0), capjax.Extensional(0.1))
+    # 14 % up (a plausible, wrong shape); N = 24 is steady with a drift of 2.4e-4. Without the
+    # net-flux correction the volume stop names the failure (N = 12)...
+    model = _model(12, 0.1, conserve_volume=False)
     traj = eqx.filter_jit(simulate)(model, 60.0, jnp.linspace(1.0, 60.0, 12), max_steps=4000)
     assert traj.status() == "volume_lost", traj.status()
     v = capjax.volume(capjax.geometry(traj.state_final.r, traj.state_final.y))
     assert abs(float(v) / model.rest_volume - 1.0) > 0.05
+
+
+def test_net_flux_correction_keeps_an_under_resolved_run_on_the_resolved_answer():
+    # ... and with it (the default) the same N = 16 scene with bending is steady, its volume
+    # conserved, and its D within 0.3 % of the N = 24 value 0.4692 (measured 0.4686 at t = 27.6;
+    # without the correction: no steady state, D = 0.457 and +5 % volume at t = 300)
+    model = _model(16, 0.1, bending=capjax.Bending(1e-3))
+    traj = eqx.filter_jit(simulate)(model, 300.0, None, steady_tol=1e-5, max_steps=6000)
+    assert traj.status() == "steady_state"
+    g = capjax.geometry(traj.state_final.r, traj.state_final.y)
+    assert abs(float(capjax.volume(g)) / model.rest_volume - 1.0) < 1e-3
+    assert abs(float(capjax.deformation(traj.state_final.r, traj.state_final.y)) / 0.4692 - 1.0) < 3e-3
