@@ -110,6 +110,12 @@ def main():
         "Tsit5 steps per case: hours on two cores at the present vector-field cost (docs/vector_field_cost.md). "
         "The paper gives no resolution; its fixed-step Euler may damp or skip the buckling mode.",
         "",
+        "**With the net-flux correction** (`conserve_volume=True`, not in these runs): the N = 32 run at "
+        "Ca_f = 0.03 no longer snaps, but from t of about 43 it carries an under-resolved wrinkle (a second "
+        "extremum of y along the meridian), spectral tail 8e-3, and at t = 88 D = -0.048 where N = 48 has "
+        "+0.049: a wrong shape without a named stop. The volume drift that the correction removes is what "
+        "named the failure, which is why the correction is off by default.",
+        "",
     ]
     (ROOT / "docs" / "discocyte_c10.md").write_text("\n".join(lines))
     print("\n".join(lines))

@@ -79,7 +79,7 @@ class CapsuleModel(eqx.Module):
     kinematic_factor: float | Float[Array, ""]
     filter_velocity: bool = eqx.field(static=True)
     electric: ElectricField | None = None
-    conserve_volume: bool = eqx.field(static=True, default=True)
+    conserve_volume: bool = eqx.field(static=True, default=False)
 
     @classmethod
     def create(
@@ -94,7 +94,7 @@ class CapsuleModel(eqx.Module):
         filter_velocity: bool = True,
         quadrature: QuadratureRule | None = None,
         electric: ElectricField | None = None,
-        conserve_volume: bool = True,
+        conserve_volume: bool = False,
     ) -> "CapsuleModel":
         check_range("viscosity_ratio lambda", viscosity_ratio, 1e-3, 1e3)
         check_range("kinematic_factor k_f", kinematic_factor, 0.0, None, lo_open=True)
@@ -172,8 +172,11 @@ def remove_net_flux(geo: Geometry, u: Float[Array, "n1 2"]) -> Float[Array, "n1 
     2014, for volume-conserving capsule and cell simulations); it is of the size of the
     discretisation error (sphere at Ca_f = 0.1, N = 24: steady D equal to 4 digits with and
     without it; at N = 16 it turns a run that drifted to a wrong shape, +5 % volume by t = 300,
-    into a steady state 0.13 % from the N = 24 value). On by default
-    (`CapsuleModel.create(..., conserve_volume=False)` turns it off)."""
+    into a steady state 0.13 % from the N = 24 value). Off by default
+    (`CapsuleModel.create(..., conserve_volume=True)`): the volume drift it removes is the
+    run's best a-posteriori error monitor (the `volume_lost` stop). With it, an under-resolved
+    buckling membrane (C = 10 discocyte at N = 32) no longer ends in a named stop but in a
+    wrinkled shape whose only sign is its spectral tail (8e-3; docs/discocyte_c10.md)."""
     w = 2.0 * jnp.pi * jnp.asarray(spectral.odd_integral_weights(geo.n)) * geo.r * geo.s_t
     un = u[:, 0] * geo.n_r + u[:, 1] * geo.n_y
     mean = jnp.sum(w * un) / jnp.sum(w)

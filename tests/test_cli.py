@@ -33,6 +33,7 @@ Ca_f = -0.5
 [run]
 t_end = {t_end}
 save_every = 0.5
+volume_limit = 0.5  # under-resolved at N = 16: the volume drifts by more than the default 5 %
 """
 runner = CliRunner()
 

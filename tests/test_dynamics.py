@@ -10,7 +10,7 @@ import capjax
 from capjax.integrate.solve import simulate
 
 
-def _model(n=12, ca=0.02, C=1.0, shape="sphere", law=None, lam=1.0, bending=None, conserve_volume=True):
+def _model(n=12, ca=0.02, C=1.0, shape="sphere", law=None, lam=1.0, bending=None, conserve_volume=False):
     r, y = capjax.sphere(n) if shape == "sphere" else capjax.evans_fung(n)
     law = capjax.Skalak.from_young(1.0, C) if law is None else law
     return capjax.CapsuleModel.create(r, y, law, capjax.Extensional(ca), bending, viscosity_ratio=lam,
@@ -30,12 +30,12 @@ def test_volume_conserved_discocyte():
 
 
 def test_poles_merging_is_a_named_event_with_trajectory_kept():
-    # a drop (no elastic resistance) in biaxial compression flattens until its poles meet
-    # (under-resolved at N = 16: without the net-flux correction its volume drifts by 21 % first
-    # and the run stops as volume_lost; with it, by 1.4 %)
+    # a drop (no elastic resistance) in biaxial compression flattens until its poles meet. At
+    # N = 16 its volume drifts by 21 % before they do (1.4 % with conserve_volume=True), so with
+    # the default volume limit it would stop as volume_lost; the limit is raised to test the pole event
     r, y = capjax.evans_fung(16)
     model = capjax.CapsuleModel.create(r, y, capjax.ConstantTension(0.2), capjax.Extensional(-0.5))
-    traj = eqx.filter_jit(simulate)(model, 50.0, jnp.linspace(0.1, 50.0, 20))
+    traj = eqx.filter_jit(simulate)(model, 50.0, jnp.linspace(0.1, 50.0, 20), volume_limit=0.5)
     assert traj.status() == "poles_merging"
     assert "poles approached" in traj.diagnosis()
     valid = np.isfinite(np.asarray(traj.ts))
@@ -143,10 +143,10 @@ def test_under_resolved_run_stops_as_volume_lost_not_a_wrong_shape():
 
 
 def test_net_flux_correction_keeps_an_under_resolved_run_on_the_resolved_answer():
-    # ... and with it (the default) the same N = 16 scene with bending is steady, its volume
+    # ... and with it (`conserve_volume=True`) the same N = 16 scene with bending is steady, its volume
     # conserved, and its D within 0.3 % of the N = 24 value 0.4692 (measured 0.4686 at t = 27.6;
     # without the correction: no steady state, D = 0.457 and +5 % volume at t = 300)
-    model = _model(16, 0.1, bending=capjax.Bending(1e-3))
+    model = _model(16, 0.1, bending=capjax.Bending(1e-3), conserve_volume=True)
     traj = eqx.filter_jit(simulate)(model, 300.0, None, steady_tol=1e-5, max_steps=6000)
     assert traj.status() == "steady_state"
     g = capjax.geometry(traj.state_final.r, traj.state_final.y)

@@ -1,7 +1,7 @@
 """Incremental NetCDF output, resume, the generic dataset writer, atomic writes.
 
 The runs use one small scene (a drop at N = 16 in biaxial compression, which
-stays smooth, though under-resolved, until its poles meet near t = 2.4), so that every run in this file
+stays smooth, though under-resolved, until its poles meet near t = 3.2), so that every run in this file
 and in test_cli.py shares one compiled segment function (about 20 s to compile
 on two cores; each run after it takes about a second).
 """
@@ -24,7 +24,9 @@ from capjax.scene import Scene
 
 DROP = {"scene": {"name": "drop"}, "shape": {"kind": "evans_fung", "n": 16},
         "membrane": {"law": "drop", "tension": 0.2}, "flow": {"Ca_f": -0.5},
-        "run": {"t_end": 2.0, "save_every": 0.5}}
+        "run": {"t_end": 2.0, "save_every": 0.5, "volume_limit": 0.5}}
+# (volume_limit: at N = 16 this drop's volume drifts by 22 % by t = 2; these are tests of the
+# output, not of the physics, so the default 5 % stop is relaxed)
 
 
 class Stop(Exception):
@@ -113,7 +115,7 @@ def test_progress_bar_reports_simulated_time(tmp_path, capsys):
 
 
 def test_resume_extends_a_finished_run_or_refuses_a_changed_scene(full, tmp_path):
-    scene = dataclasses.replace(Scene.from_dict(DROP), t_end=1.5)  # the poles meet at t = 2.39
+    scene = dataclasses.replace(Scene.from_dict(DROP), t_end=1.5)
     run_mod.run_scene(scene, tmp_path)
     done = run_mod.run_scene(scene, tmp_path, resume=True)  # nothing left to do
     assert done.segments == 0 and done.status == "end_time"
