@@ -27,14 +27,14 @@ RESULTS = ROOT / "benchmarks" / "results"
 
 def from_netcdf(path: Path) -> dict:
     ds = xr.open_dataset(path)
-    scene = json.loads(ds.attrs["scene"])
+    ca = json.loads(ds.attrs["scene"])["nondimensional"]["Ca_f"]
     y = ds.y.values
     tail = ds.spectral_tail.values
     tm = ds.tension_mean.values
     ok = slice(0, max(1, len(ds.time) - 1))  # the states before the last (which may be the failed one)
     return {
         "n": int(ds.sizes["node"]) - 1,
-        "Ca_f": float(scene.get("Ca_f", scene.get("flow", {}).get("Ca_f", np.nan))) if isinstance(scene, dict) else np.nan,
+        "Ca_f": float(ca),
         "name": path.stem,
         "status": ds.attrs["status"],
         "t_final": float(ds.time.values[-1]),
@@ -61,10 +61,7 @@ def rows() -> list[dict]:
                         "dA_final": v["area_change_percent"], "tension_min": np.nan,
                         "dimple": v["concavity"], "tail_max": np.nan, "steps": v["steps"], "wall_s": v["wall_s"]})
     for path in sorted(RESULTS.glob("c10_N*/*.nc")):
-        r = from_netcdf(path)
-        if not np.isfinite(r["Ca_f"]):
-            r["Ca_f"] = float(path.stem.split("Ca")[-1])
-        out.append(r)
+        out.append(from_netcdf(path))
     return sorted(out, key=lambda r: (r["Ca_f"], r["n"]))
 
 

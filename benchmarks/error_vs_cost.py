@@ -44,7 +44,7 @@ import numpy as np
 
 import capjax
 from jax.flatten_util import ravel_pytree
-from capjax.integrate.solve import simulate
+from capjax.integrate.solve import STAGES, simulate
 from capjax.scene import Scene
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -69,7 +69,7 @@ def key_of(solver, p):
 
 def evaluations(solver, stats):
     steps = int(stats["num_steps"])
-    return {"tsit5": 6 * steps + 1, "kvaerno5": 5 * steps, "euler": steps}[solver]
+    return STAGES[solver] * steps + (solver == "tsit5")  # Tsit5's first step adds one evaluation
 
 
 def one_eval_ms(model, repeat=30):

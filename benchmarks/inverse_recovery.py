@@ -234,27 +234,13 @@ def run(cases, pixels, modes, draws: int, db: dict) -> None:
 # noise model: correlation of the residuals along the meridian
 
 
-def correlation_factor(rho: np.ndarray, max_lag: int = 25) -> float:
-    r"""Variance inflation of a least-squares estimate by correlated residuals along the meridian:
-    $f^2 = 1 + 2\sum_{k\ge1}\hat\rho_k$ (the integrated autocorrelation, as in an effective sample
-    size; Geyer 1992's initial positive sequence: summed while positive, at most `max_lag`)."""
-    x = np.asarray(rho, float) - np.mean(rho)
-    c0 = float(np.dot(x, x))
-    tot = 1.0
-    for k in range(1, min(max_lag, x.size - 1) + 1):
-        ck = float(np.dot(x[:-k], x[k:])) / c0
-        if ck <= 0:
-            break
-        tot += 2.0 * ck
-    return math.sqrt(tot)
-
-
 def noise_model(db: dict, names=None) -> None:
     """For every cached noisy draw: the observation's residuals against the *true* meridian (no
     fit needed: the draw is regenerated from its seed), their reduced chi2 and correlation factor."""
     import jax.numpy as jnp
 
     from inverse import misfit
+    from inverse.fit import residual_correlation_factor
 
     db.setdefault("noise_model", {})
     for key, rec in db["fits"].items():
@@ -269,7 +255,7 @@ def noise_model(db: dict, names=None) -> None:
         obs, _ = observe_draw(spec, float(px), np.asarray(t["r"]), np.asarray(t["y"]), cal["edge_jitter_px"],
                               1000 * k + 17, cal["meridian_points"])
         rho = np.asarray(misfit.observation_residuals(jnp.asarray(t["r"]), jnp.asarray(t["y"]), obs))
-        db["noise_model"][nk] = {"chi2_red_truth": float(np.mean(rho**2)), "correlation_factor": correlation_factor(rho)}
+        db["noise_model"][nk] = {"chi2_red_truth": float(np.mean(rho**2)), "correlation_factor": residual_correlation_factor(rho)}
 
 
 # --------------------------------------------------------------------------------------------
@@ -463,7 +449,7 @@ def write_doc(db: dict, rows: list[dict]) -> None:
         "* Coverage: fraction of the converged draws with |ln(estimate/truth)| < 1.96 se (se of ln θ, from "
         "(JᵀJ)⁻¹), ± its binomial standard error √(p(1−p)/n); 'with se × √χ²_r' rescales each draw's se by its "
         "reduced χ² (`scale_by_residuals=True`); 'with se × f' by the residual-correlation factor "
-        "f = √(1 + 2 Σ_k ρ̂_k) (`correlation_factor`: autocorrelation of each draw's residuals against the true "
+        "f = √(1 + 2 Σ_k ρ̂_k) (`inverse.fit.residual_correlation_factor`: autocorrelation of each draw's residuals against the true "
         "meridian, median over the draws). E_s ∝ a/Ca with a measured from the image (μe or ε E0² known).",
         "* Noise-free image error: the fit to the image without jitter or pixel noise (rasterisation, PSF and the "
         "N_fit-vs-N_truth difference only): the bias floor.",

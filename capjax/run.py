@@ -39,7 +39,7 @@ from . import __version__
 from .capsule import CapsuleModel, State
 from .diagnostics import snapshot
 from .integrate import events
-from .integrate.solve import Trajectory, _solver
+from .integrate.solve import STAGES, Trajectory, _solver
 from .io import netcdf
 from .scene import RESUMABLE_CHANGES, Scene
 
@@ -51,7 +51,6 @@ DIAGNOSIS = {
     INTERRUPTED: "the run was interrupted; the file holds every segment completed (continue it with `capjax run --resume`)",
 }
 SUCCESS = ("steady_state", "end_time")
-_STAGES = {"tsit5": 6, "kvaerno5": 5, "euler": 1}
 
 
 class Segment(eqx.Module):
@@ -280,7 +279,7 @@ def run_scene(
     scales = None if scene.physical is None else dict(scene.physical.scales)
     opts = dict(solver=scene.solver, rtol=scene.rtol, atol=scene.atol, dt=scene.dt, max_steps=scene.max_steps,
                 steady_tol=scene.steady_tol, volume_limit=scene.volume_limit)
-    stages = _STAGES[scene.solver]
+    stages = STAGES[scene.solver]
 
     status, steps, evals, k = RUNNING, prev_steps, prev_evals, 0
     wall0 = time.perf_counter()

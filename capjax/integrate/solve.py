@@ -58,6 +58,9 @@ class Trajectory(eqx.Module):
         return np.isfinite(np.asarray(self.ts))
 
 
+STAGES = {"tsit5": 6, "kvaerno5": 5, "euler": 1}  # vector-field evaluations per step (explicit stages)
+
+
 def _solver(name: str):
     if name == "tsit5":
         return diffrax.Tsit5()
@@ -145,8 +148,7 @@ def simulate(
 def _evaluations(sol, solver: str):
     """Nominal vector-field evaluations: explicit stages per step plus the steady-state check
     (an implicit solver's Newton iterations come on top)."""
-    stages = {"tsit5": 6, "kvaerno5": 5, "euler": 1}[solver]
-    return sol.stats["num_steps"] * (stages + 1)
+    return sol.stats["num_steps"] * (STAGES[solver] + 1)
 
 
 def timed(fn, *args, **kwargs):
