@@ -52,10 +52,15 @@ REF = ("tsit5", 1e-12)
 
 TSIT5_RTOLS = [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9]
 KVAERNO5_RTOLS = [1e-4]
-EULER_DTS = [0.2, 0.15, 0.13, 0.125, 0.12, 0.1, 0.05, 0.02, 0.01, 0.005, 0.002]
+EULER_DTS = {"discocyte": [0.2, 0.15, 0.13, 0.125, 0.12, 0.1, 0.05, 0.02, 0.01, 0.005, 0.002],
+             "dc": [0.3, 0.2, 0.15, 0.13, 0.1, 0.05, 0.02, 0.01]}
 
 
 SCENES = {"discocyte": "discocyte_extensional", "dc": "dc_sigma10_Ca0.5"}
+TITLES = {"discocyte": "the main job (discocyte, Skalak C = 1, kappa_b = 1e-3, Ca_f = 0.1, lambda = 1)",
+          "dc": "the DC scene `examples/dc_sigma10_Ca0.5.toml` (discocyte, Skalak C = 1, kappa_b = 1e-3, no flow, "
+                "sigma_r = 10, Ca_e = 0.5, C_m = 50, G_m = 0, full charging with charge relaxation, k_f = 1; "
+                "time in t_e; the state holds the membrane charge)"}
 
 
 def model_for(n, scene="discocyte"):
@@ -158,7 +163,7 @@ def main(argv=None):
             cache["meta"]["eval_ms"] = one_eval_ms(model)
             store()
         plan = [REF] + [("tsit5", r) for r in TSIT5_RTOLS] * ("tsit5" in args.only) \
-            + [("euler", d) for d in EULER_DTS] * ("euler" in args.only) \
+            + [("euler", d) for d in EULER_DTS[args.scene]] * ("euler" in args.only) \
             + [("kvaerno5", r) for r in KVAERNO5_RTOLS] * ("kvaerno5" in args.only)
         for solver, prm in plan:
             key = key_of(solver, prm)
@@ -240,6 +245,34 @@ def interpolated(rows, solver, target, what="evaluations"):
     return None
 
 
+def reading_from_numbers(rows, meta, fit, ratio_1e4) -> list[str]:
+    """The reading of a scene's table in numbers computed from it (used for the DC scene)."""
+    lim = meta.get("euler_limit") or [{"max_abs_eig": float("nan"), "euler_dt_max": float("nan")}]
+    lam = max(e["max_abs_eig"] for e in lim)
+    dt_max = min(e["euler_dt_max"] for e in lim)
+    tsr = [x for x in rows if x["r"]["solver"] == "tsit5" and x["ok"] and x["r"]["param"] >= 1e-7]
+    t_end = meta["t_end"]
+    out = [
+        f"- Tsit5 is **stability-bound**: {min(x['r']['steps'] for x in tsr)}-{max(x['r']['steps'] for x in tsr)} steps "
+        f"to T = {t_end:g} from rtol = 1e-3 to 1e-7, close to T |l|max / 3.3 = {t_end * lam / 3.3:.0f} "
+        f"(|l|max = {lam:.1f}); at rtol = 1e-3 its error in D(T) is already "
+        f"{min(x['e_d'] for x in tsr if x['r']['param'] == 1e-3):.1e}.",
+    ]
+    if fit is not None:
+        dt4 = 1e-4 / fit[0]
+        out.append(f"- Euler is **accuracy-bound**: first order (e = {fit[0]:.3g} dt), so 1e-4 needs dt = {dt4:.3g}, "
+                   f"{dt_max / dt4:.0f} times below its stability limit dt_max = {dt_max:.3g}.")
+    try:
+        r = float(ratio_1e4)
+        out.append(f"- At 1e-4 Euler needs {r:.1f} times Tsit5's evaluations (goal >= 20); the ratio grows as "
+                   f"1/target, so 20 is reached near a target of {1e-4 * r / 20:.0e}.")
+    except (TypeError, ValueError):
+        pass
+    out.append("- Wall times: the cores were shared with up to five other jobs during these runs (per-run load "
+               "in the table), so the evaluation counts, not the wall times, are the comparison.")
+    return out
+
+
 def write(cache, args):
     meta = cache["meta"]
     rows = table_rows(cache)
@@ -253,12 +286,15 @@ def write(cache, args):
         "per-run load in the JSON), jax " + meta["jax"] + ", cpu. Wall times are upper bounds (shared cores); "
         "compile time excluded.",
         "",
-        f"Scene: the main job (discocyte, Skalak C = 1, kappa_b = 1e-3, Ca_f = 0.1, lambda = 1) at N = {meta['n']}. "
+        f"Scene: {TITLES[args.scene]} at N = {meta['n']}. "
         f"Every run goes to the same end time T = {meta['t_end']:g} with the steady-state stop off. "
         f"Reference: Tsit5 at rtol = 1e-12, {ref['steps']} steps, D(T) = {ref['D'][-1]:.10f}"
         + (f" (Tsit5 rtol = 1e-9 differs from it by {abs(chk['D'][-1] - ref['D'][-1]) / ref['D'][-1]:.1e})." if chk else ".")
         + f" One vector-field evaluation: {meta['eval_ms']:.2f} ms (median, this process).",
         "",
+    ]
+    disco = args.scene == "discocyte"
+    lines += [
         "## Why a fixed end time, and why T = " + f"{meta['t_end']:g}",
         "",
         "At N = 24 the discocyte has no exact steady state: after the plateau (D = 0.5180 at t = 36) D falls slowly and "
@@ -272,6 +308,16 @@ def write(cache, args):
         "state the Euler error itself would vanish as t -> inf at any stable dt; what Euler loses is accuracy in the "
         "transient, which the plateau value inherits.",
         "",
+    ] if disco else [
+        "## Why a fixed end time, and why T = " + f"{meta['t_end']:g}",
+        "",
+        "The shape relaxes slowly after the charging transient (D = 0.393 at t = 40, 0.241 at 100, 0.2261 at 150, "
+        "0.2239 at 200, 0.22366 at 300 in the N = 24 run of `docs/paper_electric.md`), so all runs stop at the same T, "
+        "where D is within 3e-4 of its steady value, with the steady-state stop off, and are compared there against "
+        "the reference at the same T: the error is the time-integration error alone, transient included.",
+        "",
+    ]
+    lines += [
         "## Euler's stability limit",
         "",
         "From the eigenvalues l of the Jacobian of the vector field (dt_max = min -2 Re l / |l|^2 over the stable modes):",
@@ -283,6 +329,8 @@ def write(cache, args):
         lines.append(f"| {e['t']:g} | {e['max_abs_eig']:.2f} | {e['max_real']:+.1e} | {e['euler_dt_max']:.4f} |")
     lines += [
         "",
+    ]
+    lines += [
         "Measured: dt = 0.13, just above the plateau limit, still reaches T with the expected first-order error "
         "(the unstable mode grows by only 1.06 per step from a tiny seed); dt = 0.15 reaches T with D only 1.3e-3 "
         "off but a rippled shape (shape error 4.8e-2, D error up to 1e-2 on the way): beyond the stability limit Euler "
@@ -293,6 +341,8 @@ def write(cache, args):
         "removes the top of the spectrum), and it stiffens as the cell opens: dt_max falls from 0.38 at rest to about 0.126 "
         "on the plateau.",
         "",
+    ] * disco
+    lines += [
         "## Runs",
         "",
         "| solver | rtol / dt | status | steps | evaluations | eval. equivalents (wall / one eval) | wall (s) | compile (s) | load | "
@@ -339,6 +389,9 @@ def write(cache, args):
     lim = meta.get("euler_limit") or [{"max_abs_eig": float("nan")}]
     lam = max(e["max_abs_eig"] for e in lim)
     tsr = [x for x in rows if x["r"]["solver"] == "tsit5" and x["ok"]]
+    if not disco:
+        lines += ["", "## Reading", ""] + reading_from_numbers(rows, meta, fit, summary[1e-4]) \
+            + ["", f"![error against cost](figures/error_vs_cost_{args.scene}.png)"]
     lines += [
         "",
         "## Reading",
@@ -364,7 +417,7 @@ def write(cache, args):
         "`docs/stiff_matrix.md`).",
         "- Wall time follows evaluations for the explicit solvers (Euler's per-step overhead is lower: compare the "
         "evaluation equivalents), but the cores were shared (load 8-13), so wall ratios are only indicative.",
-    ]
+    ] * disco
     lines += [
         "",
         "## Spatial error at this N, for comparison",
@@ -376,8 +429,9 @@ def write(cache, args):
         "the issue's comparison point.",
         "",
         "![error against cost](figures/error_vs_cost.png)",
-    ]
-    path = ROOT / "docs" / "error_vs_cost.md"
+    ] if disco else []
+    tag = "" if disco else f"_{args.scene}"
+    path = ROOT / "docs" / f"error_vs_cost{tag}.md"
     path.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     import matplotlib
@@ -399,10 +453,10 @@ def write(cache, args):
         a.legend(fontsize=7)
     ax[0].set_xlabel("vector-field evaluations (Kvaerno5: nominal)")
     ax[1].set_xlabel("wall time (s, compile excluded)")
-    fig.suptitle(f"discocyte, Ca_f = 0.1, N = {meta['n']}, T = {meta['t_end']:g}", fontsize=9)
+    fig.suptitle(f"{SCENES[args.scene]}, N = {meta['n']}, T = {meta['t_end']:g}", fontsize=9)
     fig.tight_layout()
     (ROOT / "docs" / "figures").mkdir(exist_ok=True, parents=True)
-    fig.savefig(ROOT / "docs" / "figures" / "error_vs_cost.png", dpi=130)
+    fig.savefig(ROOT / "docs" / "figures" / f"error_vs_cost{tag}.png", dpi=130)
 
 
 if __name__ == "__main__":

@@ -113,7 +113,10 @@ def write_docs(summary):
             f"| {r['name']} | {PAPER.get(r['name'], '')} | {r['n']} | {r['status']} | {r['t_final']:.1f} {r['time_unit']} | "
             f"{r['deformation']:+.4f} | {r['area_change_percent']:+.2f} | {r['area_change_extreme_percent']:+.2f} | "
             f"{r['dimple']:+.3f} | {vm} | {at} | {r['steps']} | {r['wall_s']:.0f} |")
-    (ROOT / "docs" / "paper_electric.md").write_text("\n".join(lines) + "\n")
+    doc = ROOT / "docs" / "paper_electric.md"
+    old = doc.read_text() if doc.exists() else ""
+    prose = old[old.index("\n## ") + 1:] if "\n## " in old else ""  # the hand-written reading is kept
+    doc.write_text("\n".join(lines) + "\n\n" + prose)
 
 
 if __name__ == "__main__":

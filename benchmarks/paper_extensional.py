@@ -297,9 +297,11 @@ still: its dense Jacobian costs about 50 vector-field evaluations per step. More
 the C = 10 discocyte is compressed (its area decreases in this flow and the stiff area modulus
 turns that into a large negative tension), and N = 24-32 under-resolve the buckling modes of the
 compressed, weakly bending membrane: the runs end in a sudden snap that capjax stops as
-`volume_lost` or `mesh_tangled`. `docs/discocyte_c10.md` has the resolution study (N = 48
-carries Ca_f = 0.03 smoothly past the point where N = 32 snaps; Ca_f = 0.05 snaps at N = 48
-too). The C = 10 threshold is therefore not reproduced yet.
+`volume_lost` or `mesh_tangled`. `docs/discocyte_c10.md` has the resolution study and the
+threshold at N = 64-96, where the buckling modes are resolved: Ca_f = 0.015, 0.03 and 0.04 stay
+biconcave, 0.045, 0.05 and 0.1 open into prolate spheroids (0.1 through elongated shapes with
+concave ends; steady area change -9.3 %, the paper's "~10 %"). capjax's C = 10 threshold lies
+in (0.040, 0.045], about 10 % above the paper's 0.04 (which opens in its figure).
 
 Figures: `docs/figures/paper_extensional_c1.png`, `_c10.png`, `_pozrikidis.png`
 (snapshots coloured by time, final shape in black, mirrored about the axis).

@@ -39,7 +39,7 @@ from . import __version__
 from .capsule import CapsuleModel, State
 from .diagnostics import snapshot
 from .integrate import events
-from .integrate.solve import STAGES, Trajectory, _solver
+from .integrate.solve import STAGES, Trajectory, solve_with_events
 from .io import netcdf
 from .scene import RESUMABLE_CHANGES, Scene
 
@@ -71,15 +71,9 @@ def integrate_segment(model: CapsuleModel, state: State, t0, t1, dt0, *, solver:
     """Integrate from `state` at `t0` to `t1` (or the first event), first trying the step
     `dt0` (adaptive solvers; Euler steps by the fixed `dt`). Jit it with the options static
     and `t0, t1, dt0` as arrays: one compile serves every segment."""
-    vf = lambda t, y, args: model.vector_field(t, y, args)  # noqa: E731
-    conds = events.make_conditions(vf, steady_tol, pole_gap, spacing_ratio, volume0=model.rest_volume,
-                                   volume_limit=volume_limit)
-    controller = diffrax.ConstantStepSize() if solver == "euler" else diffrax.PIDController(rtol=rtol, atol=atol)
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(vf), _solver(solver), t0, t1, dt if solver == "euler" else dt0, state,
-        saveat=diffrax.SaveAt(t1=True), stepsize_controller=controller, event=diffrax.Event(conds),
-        max_steps=max_steps, throw=False,
-    )
+    sol = solve_with_events(model, state, t0, t1, dt if solver == "euler" else dt0, diffrax.SaveAt(t1=True),
+                            solver=solver, rtol=rtol, atol=atol, max_steps=max_steps, steady_tol=steady_tol,
+                            pole_gap=pole_gap, spacing_ratio=spacing_ratio, volume_limit=volume_limit)
     final = jax.tree.map(lambda a: a[-1], sol.ys)
     return Segment(
         state=final,

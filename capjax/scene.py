@@ -69,7 +69,8 @@ _KNOWN = {
     "membrane": {"law", "C", "young_modulus", "shear_modulus", "tension", "kappa_b", "c0"},
     "flow": {"kind", "Ca_f", "viscosity_ratio", "kinematic_factor"},
     "electric": set(ELECTRIC_FIELDS),
-    "run": {"t_end", "save_every", "solver", "rtol", "atol", "dt", "steady_tol", "max_steps", "volume_limit"},
+    "run": {"t_end", "save_every", "solver", "rtol", "atol", "dt", "steady_tol", "max_steps", "volume_limit",
+            "conserve_volume"},
     "physical": set(units.QUANTITIES),
 }
 # TOML (table, key) -> Scene field, where the names differ
@@ -133,6 +134,7 @@ class Scene:
     steady_tol: float = 1e-5
     max_steps: int = 20000
     volume_limit: float = 0.05  # stop as `volume_lost` beyond this relative volume drift
+    conserve_volume: bool = False  # remove the net normal flux (`capsule.remove_net_flux`)
     # [electric]: all None in a scene without a field (see the module docstring)
     Ca_e: float | None = None
     sigma_r: float | None = None
@@ -471,7 +473,7 @@ class Scene:
         return CapsuleModel.create(
             r, y, self.membrane_law(), far, bend,
             viscosity_ratio=self.viscosity_ratio, kinematic_factor=self.kinematic_factor_used(),
-            electric=self.electric_field(),
+            electric=self.electric_field(), conserve_volume=self.conserve_volume,
         )
 
     def rest_shape(self) -> tuple[np.ndarray, np.ndarray]:
@@ -502,4 +504,5 @@ class Scene:
 
 
 _TYPES = {"name": str, "description": str, "shape": str, "contour_file": str, "law": str, "flow": str,
-          "solver": str, "n": int, "max_steps": int, "omega_unit": str, "charging": str, "periodic": bool}
+          "solver": str, "n": int, "max_steps": int, "omega_unit": str, "charging": str, "periodic": bool,
+          "conserve_volume": bool}

@@ -475,6 +475,8 @@ class FitResult:
     starts_tried: list[dict] = dataclasses.field(default_factory=list)
     gauss_newton_step_in_se: float = math.nan  # ~0 at a minimum (see GN_STEP_LIMIT)
     residual_correlation_factor: float = math.nan  # ~1 for independent noise (see residual_correlation_factor)
+    shape_r_um: list[float] | None = None  # the fitted steady meridian (nodes, north to south pole), in µm,
+    shape_y_um: list[float] | None = None  # axial coordinate from its volume centroid (the observation's frame)
 
     def to_dict(self) -> dict:
         units = {"Ca_f": "1 (mu e a / E_s)", "Ca_e": "1 (eps_e eps0 a E0^2 / E_s)", "C": "1"}
@@ -556,12 +558,12 @@ def _physical(values, rel, free, names, obs, viscosity, strain_rate, cov, idx):
 @functools.lru_cache(maxsize=None)
 def _lm_runner(method: str, idx: tuple[int, ...], max_steps: int, rtol: float, atol: float):
     """The compiled Levenberg–Marquardt solve (one per method and set of free parameters; jit
-    then caches per scene structure and observation size)."""
+    then caches per scene structure and padded observation size, `misfit.padded_size`)."""
 
     def fn(p, args):
         sc, fixed_theta, data = args
         rho, st = shape_residuals(sc, data, fixed_theta.at[jnp.asarray(idx)].set(jnp.exp(p)), method)
-        return rho, st.ok
+        return rho, (st.ok, st.r, st.y)
 
     solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
 
@@ -613,7 +615,8 @@ def fit(obs: Observation, scene: _SceneBase, *, starts: list[dict] | None = None
             if k in free and not (np.isfinite(v) and v > 0):
                 raise ValueError(f"starts: {k} must be positive (fitted in logarithm), got {v!r}")
     idx = tuple(names.index(k) for k in free)
-    data = _misfit.ObservedPoints.of(obs)
+    data = _misfit.ObservedPoints.of(obs, pad=True)
+    m_obs = int(np.asarray(obs.r).size)
     run = _lm_runner(method, idx, int(max_steps), float(rtol), float(atol))
 
     def theta_of(p, fixed_theta):
@@ -627,7 +630,9 @@ def fit(obs: Observation, scene: _SceneBase, *, starts: list[dict] | None = None
         p = jnp.log(jnp.asarray([float(s[k]) for k in free]))
         nsteps_total = 0
         for attempt in range(restarts + 1):
-            p, result, nsteps, rho, ok, jac = jax.block_until_ready(run(p, (scene, fixed_theta, data)))
+            p, result, nsteps, rho, (ok, r_fit, y_fit), jac = jax.block_until_ready(
+                run(p, (scene, fixed_theta, data)))
+            rho, jac = rho[:m_obs], jac[:m_obs]  # drop the padding (zero rows)
             nsteps_total += int(nsteps)
             gn = _gauss_newton_step_in_se(np.asarray(jac), np.asarray(rho)) if bool(ok) else math.inf
             # a trust region shrunk by rejected trial steps (failed solves, a curved valley) can
@@ -641,9 +646,9 @@ def fit(obs: Observation, scene: _SceneBase, *, starts: list[dict] | None = None
                "gauss_newton_step_in_se": gn}
         tried.append(rec)
         if best is None or chi2 < best[0]:
-            best = (chi2, s, fixed_theta, p, result, nsteps, rho, ok, jac)
+            best = (chi2, s, fixed_theta, p, result, nsteps, rho, ok, jac, r_fit, y_fit)
     wall = time.perf_counter() - t0
-    chi2, s, fixed_theta, p, result, nsteps, rho, ok, jac = best
+    chi2, s, fixed_theta, p, result, nsteps, rho, ok, jac, r_fit, y_fit = best
     theta = np.asarray(theta_of(p, fixed_theta))
     values = {k: float(theta[i]) for i, k in enumerate(names)}
     m, k = int(rho.size), len(free)
@@ -702,7 +707,15 @@ def fit(obs: Observation, scene: _SceneBase, *, starts: list[dict] | None = None
                      n_steps=int(nsteps), wall_s=wall, n_nodes=scene.n, method=method,
                      start={kk: float(v) for kk, v in s.items()}, physical=phys, warnings=warn, starts_tried=tried,
                      residual_correlation_factor=fcorr,
-                     gauss_newton_step_in_se=gn)
+                     gauss_newton_step_in_se=gn, **_fitted_shape(r_fit, y_fit, obs, bool(ok)))
+
+
+def _fitted_shape(r, y, obs, ok: bool) -> dict:
+    """The steady meridian at the estimate in µm, centred on its volume centroid like the observation."""
+    if not ok:
+        return {}
+    rc, yc = _misfit.centred(jnp.asarray(r), jnp.asarray(y))
+    return {"shape_r_um": (np.asarray(rc) * obs.radius_um).tolist(), "shape_y_um": (np.asarray(yc) * obs.radius_um).tolist()}
 
 
 def _result_message(result) -> str:

@@ -107,8 +107,17 @@ def residuals(r_nodes, y_nodes, obs_r, obs_y, weights, sigma) -> Float[Array, " 
     return jnp.sqrt(jnp.asarray(weights)) * d / sigma
 
 
+def padded_size(m: int, minimum: int = 64) -> int:
+    """The bucket (a power of two, at least `minimum`) that `m` observed points are padded to, so
+    that cells with different point counts share one compiled fit."""
+    return max(minimum, 1 << (int(m) - 1).bit_length())
+
+
 class ObservedPoints(eqx.Module):
-    """The arrays of an `Observation` the misfit needs, as a pytree (traced, not baked into a jit)."""
+    """The arrays of an `Observation` the misfit needs, as a pytree (traced, not baked into a jit).
+
+    Padding points (from `of(obs, pad=True)`) repeat the last observed point with weight 0: their
+    residual and its derivative are exactly 0, so they change neither chi2 nor the Jacobian."""
 
     r: Float[Array, " m"]
     y: Float[Array, " m"]
@@ -116,8 +125,18 @@ class ObservedPoints(eqx.Module):
     sigma: Float[Array, ""]
 
     @classmethod
-    def of(cls, obs) -> "ObservedPoints":
-        return cls(jnp.asarray(obs.r), jnp.asarray(obs.y), jnp.asarray(obs.weights), jnp.asarray(obs.sigma))
+    def of(cls, obs, pad: bool = False) -> "ObservedPoints":
+        r, y, w = (np.asarray(v, dtype=np.float64) for v in (obs.r, obs.y, obs.weights))
+        if pad:
+            extra = padded_size(r.size) - r.size
+            r, y = (np.concatenate([v, np.full(extra, v[-1])]) for v in (r, y))
+            w = np.concatenate([w, np.zeros(extra)])
+        return cls(jnp.asarray(r), jnp.asarray(y), jnp.asarray(w), jnp.asarray(obs.sigma))
+
+    @property
+    def count(self):
+        """Number of real (non-padding) points."""
+        return jnp.sum(self.weights > 0)
 
 
 def observation_residuals(r_nodes, y_nodes, obs) -> Float[Array, " m"]:
@@ -128,7 +147,7 @@ def observation_residuals(r_nodes, y_nodes, obs) -> Float[Array, " m"]:
 def misfit(r_nodes, y_nodes, obs) -> Float[Array, ""]:
     r"""Reduced misfit $\frac1M\sum_i\rho_i^2$ (about 1 when the shapes agree within the noise)."""
     rho = observation_residuals(r_nodes, y_nodes, obs)
-    return jnp.mean(rho**2)
+    return jnp.sum(rho**2) / jnp.sum(jnp.asarray(obs.weights) > 0)
 
 
 def rms_distance(r_nodes, y_nodes, obs) -> Float[Array, ""]:

@@ -189,6 +189,28 @@ def test_misfit_gradient_in_the_nodes_matches_central_differences():
         assert abs(float(g_y[j] - fd_y)) < 1e-6 * max(1.0, abs(float(fd_y)))
 
 
+def test_padded_observation_gives_the_same_residuals_misfit_and_gradient():
+    # padding (so that cells of different point counts share one compiled fit) adds zero-weight
+    # points: residuals and their node derivatives are those of the real points, exactly, plus zeros
+    rt, yt = _p2_meridian(32)
+    x, y = O.synthetic_contour(rt, yt, 90, radius_um=4.0, noise_um=0.05, seed=7)
+    obs = O.meridian_from_contour(O.contour_from_arrays(x, y, "um"), 0.05, axis="minor")
+    plain, padded = M.ObservedPoints.of(obs), M.ObservedPoints.of(obs, pad=True)
+    m = plain.r.size
+    assert padded.r.size == M.padded_size(m) > m and int(padded.count) == m
+    assert M.padded_size(64) == 64 and M.padded_size(65) == 128 and M.padded_size(3) == 64
+    r, y0 = map(jnp.asarray, _p2_meridian(16, -0.25))
+    rho_p, rho = M.observation_residuals(r, y0, padded), M.observation_residuals(r, y0, plain)
+    np.testing.assert_array_equal(rho_p[m:], 0.0)
+    np.testing.assert_allclose(rho_p[:m], rho, rtol=0, atol=1e-15)
+    assert float(M.misfit(r, y0, padded)) == pytest.approx(float(M.misfit(r, y0, plain)), rel=1e-14)
+    j_p = jax.jacfwd(M.observation_residuals, argnums=0)(r, y0, padded)
+    j = jax.jacfwd(M.observation_residuals, argnums=0)(r, y0, plain)
+    assert bool(jnp.all(jnp.isfinite(j_p)))
+    np.testing.assert_array_equal(j_p[m:], 0.0)
+    np.testing.assert_allclose(j_p[:m], j, rtol=0, atol=1e-13)
+
+
 def test_failed_forward_solve_gives_a_large_constant_residual_not_a_crash():
     # t1 far too short for a steady state: ok is False, residuals are the constant, finite,
     # with zero derivative (Levenberg–Marquardt then rejects the step)
@@ -308,6 +330,11 @@ def test_recovers_capillary_number_from_a_noisy_synthetic_shape(synthetic_observ
     assert res.physical["E_s"]["units"] == "uN/m"
     js = res.to_json()
     assert '"Ca_f"' in js and '"uN/m"' in js
+    # the fitted steady meridian comes with the result, in µm and centred like the observation:
+    # it lies on the observed points to within the edge noise (rms distance 0.02 µm / sqrt 2)
+    r_fit, y_fit = (jnp.asarray(v) / obs.radius_um for v in (res.shape_r_um, res.shape_y_um))
+    assert len(res.shape_r_um) == 13
+    assert float(M.rms_distance(r_fit, y_fit, obs)) * obs.radius_um < 0.03
 
 
 @pytest.mark.slow

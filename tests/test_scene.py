@@ -119,6 +119,12 @@ def test_unit_spellings_and_the_shear_modulus_by_law():
     assert math.isclose(drop.Ca_f, 1e-3 * 5e-6 * 10 / 5e-3, rel_tol=1e-12)
 
 
+def test_run_conserve_volume_reaches_the_model_and_the_resolved_scene(tmp_path):
+    sc = _scene(tmp_path, "[shape]\nn = 12\n[run]\nconserve_volume = true\n")
+    assert sc.build().conserve_volume and sc.resolved()["nondimensional"]["conserve_volume"] is True
+    assert not _scene(tmp_path, "[shape]\nn = 12\n").build().conserve_volume  # off by default
+
+
 def test_resolved_scene_round_trips_through_json():
     s = Scene.from_dict({"scene": {"name": "rbc"}, "membrane": {"C": 10.0}, "physical": {**RBC, "bending_modulus": "2e-19 J"}})
     d = json.loads(s.to_json())
@@ -190,6 +196,7 @@ BAD = [
      ["electric.charging", "'full', 'simplified'"]),
     ("periodic not a bool", '[electric]\nCa_e = 0.1\nsigma_r = 1.0\nCm = 50.0\nperiodic = "yes"\n',
      ["electric.periodic", "true or false"]),
+    ("conserve_volume not a bool", "[run]\nconserve_volume = 1\n", ["run.conserve_volume", "true or false"]),
     ("negative t_H", "[electric]\nCa_e = 0.1\nsigma_r = 1.0\nCm = 50.0\nt_H = -1.0\n", ["electric.t_H", "valid range is (0, inf)"]),
     ("k_f and t_H disagree", "[flow]\nkinematic_factor = 0.5\n[electric]\nCa_e = 0.1\nsigma_r = 1.0\nCm = 50.0\nt_H = 100.0\n",
      ["flow.kinematic_factor = 0.5 contradicts electric.t_H = 100", "give one"]),

@@ -29,6 +29,20 @@ def test_rigid_sphere_in_straining_flow_is_at_rest():
     assert float(jnp.max(jnp.abs(u))) < 1e-10
 
 
+def test_density_carried_with_the_ring_geometry_gives_the_same_single_layer():
+    # one interpolation pass for geometry and traction (the vector field's path) against the
+    # separate one: the same sums in another order, so equal to round-off
+    r, y = (jnp.asarray(a) for a in shapes.evans_fung(24))
+    g = M.geometry(r, y)
+    plan = quadrature.build_plan(24)
+    f = jnp.stack([jnp.sin(2 * r), jnp.cos(y)], -1)
+    carried = stokes.single_layer(plan, stokes.ring_geometry(plan, g, density=f))
+    separate = stokes.single_layer(plan, stokes.ring_geometry(plan, g), f)
+    np.testing.assert_allclose(carried, separate, rtol=0, atol=1e-13)
+    with pytest.raises(ValueError, match="no density"):
+        stokes.single_layer(plan, stokes.ring_geometry(plan, g))
+
+
 def test_double_layer_identity():
     # int T.n dS = -4 pi I for a target on a closed surface (outward n); discocyte, N = 48
     r, y = (jnp.asarray(a) for a in shapes.evans_fung(48))

@@ -33,8 +33,8 @@ def interface_velocity(
     viscosity_ratio=1.0,
 ) -> Float[Array, "n1 2"]:
     r"""Membrane velocity for the traction jump $\Delta\mathbf f$ (units of the outer viscosity)."""
-    g = stokes.ring_geometry(plan, geo)
-    sl = stokes.single_layer(plan, g, traction_jump)
+    g = stokes.ring_geometry(plan, geo, density=traction_jump)
+    sl = stokes.single_layer(plan, g)
     lam = viscosity_ratio
     if is_unit_ratio(lam):
         u = u_inf - sl / (8.0 * np.pi)

@@ -140,7 +140,7 @@ def _density(plan: QuadraturePlan, f: Float[Array, "n1 2"]) -> Float[Array, "n1 
 def single_layer_pressure_pv(plan: QuadraturePlan, g: stokes.RingGeometry, q: Float[Array, "n1 2"]) -> Float[Array, " n1"]:
     r"""$\mathrm{PV}\int\mathbf P\cdot\mathbf q\,dS$ at every node (symmetric graded panels, see the module doc)."""
     P = single_layer_pressure_kernel(g)
-    return jnp.einsum("iq,iqa,iqa->i", g.dl, P, _density(plan, q))
+    return jnp.sum(g.dl * jnp.sum(P * _density(plan, q), -1), axis=1)
 
 
 def single_layer_matrix(plan: QuadraturePlan, g: stokes.RingGeometry) -> Float[Array, "n1 2 n1 2"]:

@@ -71,6 +71,26 @@ def _solver(name: str):
     raise ValueError(f"solver: must be one of {SOLVERS}, got {name!r}")
 
 
+def solve_with_events(model: CapsuleModel, state0: State, t0, t1, dt0, saveat: diffrax.SaveAt, *, solver: str,
+                      rtol: float, atol: float, max_steps: int, steady_tol: float | None, pole_gap: float,
+                      spacing_ratio: float, volume_limit: float, adjoint=None, progress: bool = False):
+    """The one `diffrax.diffeqsolve` behind `simulate` and `run.integrate_segment`: the model's vector
+    field, the stopping events (`events.make_conditions`; `steady_tol=None` drops the steady-state
+    stop), a PID controller (constant steps of `dt0` for Euler), `throw=False`."""
+    vf = lambda t, y, args: model.vector_field(t, y, args)  # noqa: E731
+    conds = events.make_conditions(vf, np.inf if steady_tol is None else steady_tol, pole_gap, spacing_ratio,
+                                   volume0=model.rest_volume, volume_limit=volume_limit)
+    if steady_tol is None:
+        conds = [lambda t, y, args, **kw: jnp.array(False)] + conds[1:]
+    controller = diffrax.ConstantStepSize() if solver == "euler" else diffrax.PIDController(rtol=rtol, atol=atol)
+    return diffrax.diffeqsolve(
+        diffrax.ODETerm(vf), _solver(solver), t0, t1, dt0, state0, saveat=saveat,
+        stepsize_controller=controller, event=diffrax.Event(conds), max_steps=max_steps, throw=False,
+        adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
+        progress_meter=diffrax.TqdmProgressMeter() if progress else diffrax.NoProgressMeter(),
+    )
+
+
 def simulate(
     model: CapsuleModel,
     t1: float,
@@ -101,34 +121,14 @@ def simulate(
         raise ValueError(f"max_steps: must be a positive integer, got {max_steps!r}")
     state0 = model.initial_state() if state0 is None else state0
     ts = jnp.asarray([] if saveat is None else saveat, dtype=jnp.float64)
-    vf = lambda t, y, args: model.vector_field(t, y, args)  # noqa: E731
-    conds = events.make_conditions(vf, np.inf if steady_tol is None else steady_tol, pole_gap, spacing_ratio,
-                                   volume0=model.rest_volume, volume_limit=volume_limit)
-    if steady_tol is None:
-        conds = [lambda t, y, args, **kw: jnp.array(False)] + conds[1:]
-    if solver == "euler":
-        controller = diffrax.ConstantStepSize()
-        if dt0 is None:
-            raise ValueError("dt0: the fixed-step Euler baseline needs an explicit time step")
-    else:
-        controller = diffrax.PIDController(rtol=rtol, atol=atol)
+    if solver == "euler" and dt0 is None:
+        raise ValueError("dt0: the fixed-step Euler baseline needs an explicit time step")
     dt0 = 1e-3 * t1 if dt0 is None else dt0
     save = diffrax.SaveAt(ts=ts if ts.size else None, t1=True)
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(vf),
-        _solver(solver),
-        0.0,
-        t1,
-        dt0,
-        state0,
-        saveat=save,
-        stepsize_controller=controller,
-        event=diffrax.Event(conds),
-        max_steps=max_steps,
-        throw=False,
-        adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
-        progress_meter=diffrax.TqdmProgressMeter() if progress else diffrax.NoProgressMeter(),
-    )
+    sol = solve_with_events(model, state0, 0.0, t1, dt0, save, solver=solver, rtol=rtol, atol=atol,
+                            max_steps=max_steps, steady_tol=steady_tol, pole_gap=pole_gap,
+                            spacing_ratio=spacing_ratio, volume_limit=volume_limit, adjoint=adjoint,
+                            progress=progress)
     # diffrax stores the t1 (or event-time) snapshot right after the last saved time
     last = jnp.argmax(jnp.where(jnp.isfinite(sol.ts), sol.ts, -jnp.inf))
     final = jax.tree.map(lambda a: a[last], sol.ys)

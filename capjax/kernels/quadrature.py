@@ -63,6 +63,11 @@ class QuadraturePlan(eqx.Module):
         """An even nodal field at every quadrature point of every target."""
         return f[:, None] + jnp.einsum("iqj,j...->iq...", self.d_even, f)
 
+    def differences(self, odd: Float[Array, "n1 a"], even: Float[Array, "n1 b"]):
+        """`odd_difference` and `even_difference` of several stacked fields (columns) at once: each
+        difference matrix is read from memory once, which is what the interpolation costs at large N."""
+        return (jnp.einsum("iqj,ja->iqa", self.d_odd, odd), jnp.einsum("iqj,jb->iqb", self.d_even, even))
+
     def odd_difference(self, f):
         """$f(\\theta_{iq}) - f(\\theta_i)$ for an odd field, without cancellation."""
         return jnp.einsum("iqj,j...->iq...", self.d_odd, f)

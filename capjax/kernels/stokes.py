@@ -50,19 +50,28 @@ class RingGeometry(eqx.Module):
     n_sigma: Float[Array, "n1 q"]
     n_x: Float[Array, "n1 q"]
     dl: Float[Array, "n1 q"]
+    density: Float[Array, "n1 q 2"] | None = None
 
 
-def ring_geometry(plan: QuadraturePlan, geo: Geometry) -> RingGeometry:
-    r"""Carry the meridian to the quadrature points; `dl` includes the weights.
+def ring_geometry(plan: QuadraturePlan, geo: Geometry, density: Float[Array, "n1 2"] | None = None) -> RingGeometry:
+    r"""Carry the meridian (and, if given, a density such as the traction jump, stored as
+    `density` for `single_layer`) to the quadrature points; `dl` includes the weights.
 
     The offsets $\hat x$ and $\sigma-\sigma_0$ come from difference matrices, so
-    $p=1-m=d^2/a^2$ keeps full relative precision next to the target."""
-    dsigma = plan.odd_difference(geo.r)
+    $p=1-m=d^2/a^2$ keeps full relative precision next to the target. All fields of one
+    parity go through their difference matrix in one contraction."""
+    odd = [geo.r, geo.y_t] + ([density[:, 0]] if density is not None else [])
+    even = [geo.y, geo.r_t] + ([density[:, 1]] if density is not None else [])
+    d_odd, d_even = plan.differences(jnp.stack(odd, -1), jnp.stack(even, -1))
+    dsigma = d_odd[..., 0]
     sigma0 = geo.r[:, None]
     sigma = sigma0 + dsigma
-    xhat = plan.even_difference(geo.y)
-    r_t = plan.even(geo.r_t)
-    y_t = plan.odd(geo.y_t)
+    xhat = d_even[..., 0]
+    r_t = geo.r_t[:, None] + d_even[..., 1]
+    y_t = geo.y_t[:, None] + d_odd[..., 1]
+    fq = None
+    if density is not None:
+        fq = jnp.stack([density[:, 0][:, None] + d_odd[..., 2], density[:, 1][:, None] + d_even[..., 2]], -1)
     s_t = jnp.sqrt(r_t**2 + y_t**2)
     a2 = xhat**2 + (sigma + sigma0) ** 2
     m = jnp.clip(4.0 * sigma * sigma0 / a2, 0.0, _M_MAX)
@@ -78,6 +87,7 @@ def ring_geometry(plan: QuadraturePlan, geo: Geometry) -> RingGeometry:
         n_sigma=-y_t / s_t,
         n_x=r_t / s_t,
         dl=plan.weight * s_t,
+        density=fq,
     )
 
 
@@ -130,11 +140,18 @@ def _density(plan: QuadraturePlan, f: Float[Array, "n1 2"]) -> Float[Array, "n1 
     return jnp.stack([plan.odd(f[:, 0]), plan.even(f[:, 1])], -1)
 
 
-def single_layer(plan: QuadraturePlan, g: RingGeometry, f: Float[Array, "n1 2"]) -> Float[Array, "n1 2"]:
-    r"""$\int M\cdot\mathbf f\,dl=\int\mathbf G\cdot\mathbf f\,dS$ at every node."""
+def single_layer(plan: QuadraturePlan, g: RingGeometry, f: Float[Array, "n1 2"] | None = None) -> Float[Array, "n1 2"]:
+    r"""$\int M\cdot\mathbf f\,dl=\int\mathbf G\cdot\mathbf f\,dS$ at every node; `f=None` takes the density
+    carried by `ring_geometry(plan, geo, density=f)` (one interpolation pass for both)."""
     M = single_layer_kernel(g)
-    fq = _density(plan, f)
-    return jnp.einsum("iq,iqab,iqb->ia", g.dl, M, fq)
+    if f is None:
+        if g.density is None:
+            raise ValueError("single_layer: no density given and none carried by the ring geometry")
+        fq = g.density
+    else:
+        fq = _density(plan, f)
+    # elementwise products and sums: XLA:CPU lowers this small batched einsum 2-3x slower
+    return jnp.sum(g.dl[..., None] * jnp.sum(M * fq[..., None, :], -1), axis=1)
 
 
 def double_layer_matrix(plan: QuadraturePlan, g: RingGeometry) -> Float[Array, "n1 2 n1 2"]:
@@ -172,5 +189,5 @@ def single_layer_velocity(
     y = jnp.asarray(y, dtype=jnp.float64)
     plan = build_plan(r.shape[0] - 1) if plan is None else plan
     geo = geometry(r, y)
-    g = ring_geometry(plan, geo)
-    return -single_layer(plan, g, jnp.asarray(f)) / (8.0 * np.pi * viscosity)
+    g = ring_geometry(plan, geo, density=jnp.asarray(f))
+    return -single_layer(plan, g) / (8.0 * np.pi * viscosity)
