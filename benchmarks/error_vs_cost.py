@@ -422,8 +422,8 @@ def write(cache, args):
         "",
         "## Spatial error at this N, for comparison",
         "",
-        "From `docs/convergence_discocyte.md` (Tsit5 rtol = 1e-8, against N = 48): at N = 24 the error in D is 7.3e-4 "
-        "(absolute) at t = 5 and 9.7e-3 at the end of the run, the shape error 6.5e-3 and 1.7e-2. The time-integration "
+        "From `docs/convergence_discocyte.md` (Tsit5 rtol = 1e-8, against N = 96): at N = 24 the error in D is 6.6e-4 "
+        "(absolute) at t = 5 and 9.8e-3 at the end of the run, the shape error 7.0e-3 and 1.7e-2. The time-integration "
         "errors in the table are to be read against these: an error in D(T) of 1e-4 relative (5e-5 absolute) is far "
         "below the N = 24 spatial error, so at N = 24 a loose tolerance is enough for the physics; the 1e-4 target is "
         "the issue's comparison point.",

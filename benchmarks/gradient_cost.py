@@ -107,10 +107,11 @@ def write(data):
         "methods differentiate the state at the stop event, not the relaxed steady state: see `docs/inverse.md`); misfit "
         f"gradient reverse vs forward {np.abs(gr - gf).max() / np.abs(gf).max():.1e}.",
         "",
-        "Noise: with the load at 12 (other jobs on the two cores) single timings scatter by up to 2x (here the "
-        "forward-mode Jacobian, 4.5 s, took longer than the gradient built from it, 2.1 s, which includes it). The "
-        "same table measured on a quieter machine (`docs/inverse.md`, N = 16): implicit 1.7, forward mode 8.2 (gradient) "
-        "and 8.3 (Jacobian), reverse 16 forward solves. Both measurements give the same verdict.",
+        "History: the same table on the loaded cores (load 12, before the vector field was made 1.7-2.7 times "
+        "cheaper; `docs/vector_field_cost.md`) gave implicit 2.8, forward mode 4.8 (gradient), reverse 12.7 forward "
+        "solves; on a quieter machine (`docs/inverse.md`) implicit 1.7, forward 8.2, reverse 16. The primal solve "
+        "gained more from the faster kernels than its derivatives did, so the ratios of the trajectory methods grew; "
+        "the verdict is the same in every measurement.",
         "",
         "For a steady-state observable, use the implicit method (`inverse.fit.steady_state(..., method='implicit')`); "
         "the trajectory methods are for observables at a fixed time.",
