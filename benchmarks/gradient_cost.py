@@ -107,7 +107,7 @@ def write(data):
         "methods differentiate the state at the stop event, not the relaxed steady state: see `docs/inverse.md`); misfit "
         f"gradient reverse vs forward {np.abs(gr - gf).max() / np.abs(gf).max():.1e}.",
         "",
-        "History: the same table on the loaded cores (load 12, before the vector field was made 1.7-2.7 times "
+        "History: the same table on the loaded cores (load 12, before the vector field was made 1.3-2.3 times "
         "cheaper; `docs/vector_field_cost.md`) gave implicit 2.8, forward mode 4.8 (gradient), reverse 12.7 forward "
         "solves; on a quieter machine (`docs/inverse.md`) implicit 1.7, forward 8.2, reverse 16. The primal solve "
         "gained more from the faster kernels than its derivatives did, so the ratios of the trajectory methods grew; "
