@@ -3,7 +3,7 @@
     capjax run examples/discocyte_C10_Ca0.03.toml --n 48 --out benchmarks/results/c10_N48   # and --n 64
     capjax run examples/discocyte_C10_Ca0.05.toml --n 48 --out benchmarks/results/c10_N48   # and --n 64, 96
     capjax run benchmarks/scenes/discocyte_C10_Ca0.04.toml --out benchmarks/results/c10_N64  # N = 64 scenes:
-    #   Ca0.015, Ca0.04, Ca0.04_conserve_volume, Ca0.045_conserve_volume, Ca0.1 (also --n 96 into c10_N96)
+    #   Ca0.015, Ca0.04, Ca0.04_conserve_volume, Ca0.045_conserve_volume (Ca0.1: N = 96, into c10_N96)
     python benchmarks/discocyte_c10.py          # tabulates every benchmarks/results/c10_N*/*.nc
                                                 # (summary kept in benchmarks/results/discocyte_c10.json)
 
