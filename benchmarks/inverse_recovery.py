@@ -16,12 +16,12 @@ Cases:
   truth N = 24, fit N = 12.
 - `rbc_ac`: the paper's RBC in an AC field (`examples/rbc_ac_C10_Ca0.5.toml`: discocyte,
   Skalak C = 10, kappa_b = 1e-3, the paper's electrical table, periodic AC procedure),
-  Ca_e = 0.5, a = 5 µm (the table's radius); truth N = 24, fit N = 16.
+  Ca_e = 0.5, a = 5 µm (the table's radius); truth N = 48 (Newton from the N = 32 state), fit N = 32.
 
 Reported: recovered against true values (median, rms relative error), the coverage of the
 95 % intervals (fraction of draws with |ln(est/true)| < 1.96 se, the fit's se being that of
 ln theta, with its binomial standard error), the same with the covariance rescaled by the
-reduced chi2, E_s = (mu e or eps E0^2) a / Ca (a measured from the image), time per fit.
+reduced chi2 and by each fit's residual-correlation factor f (`correlated_noise=True`), E_s = (mu e or eps E0^2) a / Ca (a measured from the image), time per fit.
 Results are cached per fit in `benchmarks/results/inverse_recovery.json` (a rerun resumes),
 and `docs/inverse_recovery.md` and `docs/figures/inverse_recovery.png` are written.
 """
@@ -85,17 +85,16 @@ def case_spec(name: str) -> dict:
         def make(n):
             return F.FieldScene.create(ef, rest="discocyte", n=n, bending=bend, viscosity_ratio=sc.viscosity_ratio,
                                        kinematic_factor=sc.kinematic_factor_used())
-        # N = 16 is too coarse for this discocyte: its trajectories stop on a failure event at
-        # Ca_e = 0.19, 0.35 and 0.5 (measured), so the fit runs at N = 24 against a truth at 32.
-        # At N = 24 the forward solve also fails at Ca_e = 0.4 (the small-deformation start, from
-        # sphere theory, is 0.19): the fits start at the true Ca_e (measured failures; see the doc).
-        # One meridian size for both pixel sizes: one compilation serves both.
+        # The steady state of this discocyte is resolved at N = 32, not below: its linearisation
+        # has a spurious growing mode at N = 24 (+0.010/t_H; -0.0023 at N = 32, measured with
+        # `inverse.fit.steady_growth_rate`), and at N = 16 its trajectories stop on a failure
+        # event. So the fit runs at N = 32 against a truth at N = 48, which is reached by Newton
+        # from the N = 32 steady state resampled onto 48 nodes (continuation in N: a trajectory
+        # at N = 48 costs about 10 min here). One meridian size for both pixel sizes.
         ca = float(sc.Ca_e)
-        return dict(name=name, truth={"Ca_e": ca, "C": float(sc.C)}, n_truth=32, n_fit=24,
-                    radius_um=_radius_um(_rbc_scene_file()), angle_deg=-15.0, scene=make,
-                    start={"Ca_e": ca}, meridian_points=60,
-                    starts_free=[{"Ca_e": ca, "C": 1.0}, {"Ca_e": ca, "C": 10.0}],
-                    label="RBC, AC field (paper's table)")
+        return dict(name=name, truth={"Ca_e": ca, "C": float(sc.C)}, n_truth=48, n_fit=32, truth_from_n=32,
+                    radius_um=_radius_um(_rbc_scene_file()), angle_deg=-15.0, scene=make, meridian_points=60,
+                    starts_free=[{"C": 1.0}, {"C": 10.0}], label="RBC, AC field (paper's table)")
     raise ValueError(f"--cases: unknown case {name!r} (extensional, rbc_ac)")
 
 
@@ -124,19 +123,33 @@ def truth_shape(spec: dict, db: dict) -> tuple[np.ndarray, np.ndarray]:
     import jax.numpy as jnp
 
     import capjax
+    from capjax.geometry import spectral
     from inverse import fit as F
+    from inverse import misfit
 
     key = spec["name"]
     if key not in db["truth"]:
         scene = spec["scene"](spec["n_truth"])
         th = jnp.asarray([spec["truth"][k] for k in scene.names])
         t0 = time.perf_counter()
-        st = eqx.filter_jit(lambda th, sc: F.steady_state(sc, th))(th, scene)
+        warm = None
+        if "truth_from_n" in spec:  # continuation in N: Newton from a coarser steady state
+            coarse = F._steady_jit(spec["scene"](spec["truth_from_n"]), th)
+            if not bool(coarse.ok):
+                raise RuntimeError(f"{key}: the N = {spec['truth_from_n']} steady state was not reached")
+            b, a = misfit.meridian_coefficients(coarse.r, coarse.y)
+            (r, y), _, _ = misfit._curve(b, a, jnp.asarray(spectral.nodes(spec["n_truth"])))
+            r = r.at[0].set(0.0).at[-1].set(0.0)
+            warm = F.WarmStart(state=eqx.tree_at(lambda s: (s.r, s.y), scene.base_model.initial_state(), (r, y)),
+                               valid=jnp.asarray(True))
+        st = F._steady_jit(scene, th, warm)
         if not bool(st.ok):
             raise RuntimeError(f"{key}: the truth's steady state was not reached")
         db["truth"][key] = {"r": np.asarray(st.r).tolist(), "y": np.asarray(st.y).tolist(), "n": spec["n_truth"],
                             "theta": spec["truth"], "D": float(capjax.deformation(st.r, st.y)),
-                            "rest_D": scene.rest_deformation(), "wall_s": time.perf_counter() - t0}
+                            "rest_D": scene.rest_deformation(), "wall_s": time.perf_counter() - t0,
+                            "by_continuation_from_n": spec.get("truth_from_n"), "newton_update": float(st.newton_update),
+                            "growth_rate": F.steady_growth_rate(scene, th, st.state)}
         _save(db)
     t = db["truth"][key]
     return np.asarray(t["r"]), np.asarray(t["y"])
@@ -192,7 +205,8 @@ def run_fit(spec: dict, scene, obs, mode: str) -> dict:
             res = F.fit(obs, scene, starts=spec["starts_free"])
     return {"values": res.values, "rel_stderr": res.rel_stderr, "correlation": res.correlation,
             "reduced_chi2": res.reduced_chi2, "chi2": res.chi2, "n_points": res.n_points, "success": res.success,
-            "n_steps": res.n_steps, "fit_wall_s": res.wall_s, "call_wall_s": time.perf_counter() - t0,
+            "n_steps": res.n_steps, "fit_wall_s": res.wall_s, "growth_rate": res.growth_rate,
+            "residual_correlation_factor": res.residual_correlation_factor, "call_wall_s": time.perf_counter() - t0,
             "warnings": res.warnings, "starts_tried": res.starts_tried}
 
 
@@ -292,9 +306,10 @@ def summarise(db: dict) -> list[dict]:
             z = np.log(est / truth[p]) / se
             cov = float(np.mean(np.abs(z) < 1.96))
             cov_s = float(np.mean(np.abs(z) / np.sqrt(red) < 1.96))
-            fac = np.median([v["correlation_factor"] for kk, v in db.get("noise_model", {}).items()
-                             if kk.startswith(f"{name}/{px}/")] or [math.nan])
-            cov_f = float(np.mean(np.abs(z) / fac < 1.96))
+            # each fit's own residual-correlation factor: the intervals of `fit(..., correlated_noise=True)`
+            ff = np.array([r.get("residual_correlation_factor", math.nan) for r in ok])
+            fac = float(np.median(ff))
+            cov_f = float(np.mean(np.abs(z) / ff < 1.96))
             out[p] = {"truth": truth[p], "median": float(np.median(est)), "rel_bias_median": float(np.median(est) / truth[p] - 1),
                       "rel_rms_error": float(np.sqrt(np.mean((est / truth[p] - 1) ** 2))),
                       "median_rel_se": float(np.median(se)), "std_z": float(np.std(z)), "mean_z": float(np.mean(z)),
@@ -317,13 +332,23 @@ def summarise(db: dict) -> list[dict]:
     return rows
 
 
+def _max_growth(db: dict) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for key, rec in db["fits"].items():
+        g = rec.get("growth_rate")
+        if g is not None and math.isfinite(g):
+            name = key.split("/")[0]
+            out[name] = max(out.get(name, -math.inf), g)
+    return out
+
+
 def db_radius(db: dict, name: str) -> float:
     return float(db.get("meta", {}).get("radius_um", {}).get(name, {"extensional": 4.0}.get(name, 5.0)))
 
 
 def tables(rows: list[dict]) -> str:
     lines = ["| case | px (µm) | C | draws (conv.) | parameter | truth | median estimate | rms error | median se | "
-             "coverage of 95 % CI | with se × √χ²_r | with se × f | noise-free image error | time per fit |",
+             "coverage of 95 % CI | with se × √χ²_r | with se × f (`correlated_noise=True`) | noise-free image error | time per fit |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if not any(k in r for k in ("Ca_f", "Ca_e")):
@@ -338,7 +363,7 @@ def tables(rows: list[dict]) -> str:
                 f"{q['median']:.4g} ({100 * q['rel_bias_median']:+.1f} %) | {100 * q['rel_rms_error']:.2g} % | "
                 f"{100 * q['median_rel_se']:.2g} % | {q['coverage']:.2f} ± {q['coverage_se']:.2f} | "
                 f"{q['coverage_scaled']:.2f} ± {q['coverage_scaled_se']:.2f} | "
-                f"{q['coverage_corrected']:.2f} ± {q['coverage_corrected_se']:.2f} (f = {q['correlation_factor']:.2f}) | "
+                f"{q['coverage_corrected']:.2f} ± {q['coverage_corrected_se']:.2f} (median f = {q['correlation_factor']:.2f}) | "
                 + (f"{100 * nf:+.2f} %" if nf is not None else "") + f" | {r.get('time_per_fit_s', math.nan):.1f} s |")
     lines += ["", "| case | px (µm) | C | E_s median error | E_s rms error | median χ²_r | edge noise (px, rms) | "
               "meridian points | corr(Ca, C) | draws with se(C) > 50 % |", "|---|---|---|---|---|---|---|---|---|---|"]
@@ -444,13 +469,15 @@ def write_doc(db: dict, rows: list[dict]) -> None:
         f"`sigma_edge = {EDGE_NOISE_PX} px` and the known axis angle; fit `inverse.fit.fit` (implicit derivative, LM). "
         "C fixed: only Ca is fitted, C at its true value. C free: both; starts: "
         + "; ".join(f"{n}: {case_spec(n)['starts_free']}" for n in tr)
-        + " (Ca missing: the small-deformation start; the lowest χ² is kept; the capsule's noise-free C-free fit "
-        "at 0.1 µm/px was run with the starts C = 1 and C = 10).",
+        + " (Ca from the small-deformation start, also with C fixed; the lowest χ² is kept). Continuation "
+        "(default): each trial step is solved by Newton from the last steady state; each fit's steady state is "
+        "checked for stability (`growth_rate`, all < 0 here: "
+        + ", ".join(f"{n} at most {g:+.2g}/t_H" for n, g in _max_growth(db).items()) + ").",
         "* Coverage: fraction of the converged draws with |ln(estimate/truth)| < 1.96 se (se of ln θ, from "
         "(JᵀJ)⁻¹), ± its binomial standard error √(p(1−p)/n); 'with se × √χ²_r' rescales each draw's se by its "
         "reduced χ² (`scale_by_residuals=True`); 'with se × f' by the residual-correlation factor "
-        "f = √(1 + 2 Σ_k ρ̂_k) (`inverse.fit.residual_correlation_factor`: autocorrelation of each draw's residuals against the true "
-        "meridian, median over the draws). E_s ∝ a/Ca with a measured from the image (μe or ε E0² known).",
+        "f = √(1 + 2 Σ_k ρ̂_k) of each fit's own residuals at its estimate (`inverse.fit.residual_correlation_factor`; "
+        "the intervals that `fit(..., correlated_noise=True)` reports). E_s ∝ a/Ca with a measured from the image (μe or ε E0² known).",
         "* Noise-free image error: the fit to the image without jitter or pixel noise (rasterisation, PSF and the "
         "N_fit-vs-N_truth difference only): the bias floor.",
         "",

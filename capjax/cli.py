@@ -269,6 +269,10 @@ def fit(
     start: Optional[List[str]] = typer.Option(None, "--start", help=_START_HELP + "; default the small-deformation "
                                                                     "estimate"),
     figure: bool = typer.Option(True, "--figure/--no-figure", help="write the observed-vs-fitted figure"),
+    transient: bool = typer.Option(False, "--transient/--steady",
+                                   help="the frames are one cell's transient after the flow starts at t = 0 (a "
+                                        "time column is needed): fit them jointly (needs --strain-rate); default: "
+                                        "each frame is a steady shape, fitted on its own"),
 ):
     """Fit the stiffness (Ca_f, so E_s = mu e a / Ca_f; optionally C) of one cell, or of every
     frame of a file of many cells, to observed steady side-view contours in extensional flow.
@@ -279,6 +283,11 @@ def fit(
     row per cell, units in the column names) and OUT/STEM_fit.png (observed against fitted
     contour; the fitted shape from a plain forward simulation). Exit code 3 if a fit did not
     converge (results still written).
+
+    With --transient the frames of the file are one cell's transient after the onset of the flow
+    (their times since the onset in the time column) and are fitted together
+    (`inverse.series.fit_series`: forward-mode derivative through the trajectory); a transient
+    also determines C much better than one steady shape.
 
     Example: capjax fit examples/observed_contour_sphere_Ca0.02_C1.csv --sigma-edge 0.02
     --viscosity 1e-3 --strain-rate 100 --out fit_out
@@ -293,6 +302,8 @@ def fit(
     _positive_or_none("--strain-rate", strain_rate)
     if (viscosity is None) != (strain_rate is None):
         _fail("--viscosity and --strain-rate: give both (for E_s and G in uN/m) or neither")
+    if transient and strain_rate is None:
+        _fail("--transient: needs --strain-rate (1/s): it sets the time scale t_H = Ca_f / e of the transient")
     if not contour_file.is_file():
         _fail(f"{contour_file}: no such file")
     import capjax
@@ -319,6 +330,12 @@ def fit(
     scene = _flow_scene(rest, n, viscosity_ratio, kappa_b)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    options = {"sigma_edge": sigma_edge, "axis": axis, "rest": rest.value, "flow": flow.value, "n": n,
+               "viscosity_Pa_s": viscosity, "strain_rate_per_s": strain_rate, "viscosity_ratio": viscosity_ratio,
+               "kappa_b": kappa_b, "free": list(free_names), "C": c, "starts": starts, "transient": transient}
+    if transient:
+        _fit_transient(contour_file, contours, observations, scene, strain_rate, viscosity, free_names, starts,
+                       options, out, figure, t0)
     records, rows, cells, ok_all = [], [], [], True
     for k, (contour, obs) in enumerate(zip(contours, observations)):
         with _warnings.catch_warnings():
@@ -335,11 +352,7 @@ def fit(
         typer.echo(f"[{k + 1}/{len(contours)}] {label}: " + res.summary().replace("\n", "\n  "))
     stem = contour_file.stem
     payload = {"capjax_version": capjax.__version__, "command": "fit", "contour_file": str(contour_file),
-               "options": {"sigma_edge": sigma_edge, "axis": axis, "rest": rest.value, "flow": flow.value, "n": n,
-                           "viscosity_Pa_s": viscosity, "strain_rate_per_s": strain_rate,
-                           "viscosity_ratio": viscosity_ratio, "kappa_b": kappa_b, "free": list(free_names),
-                           "C": c, "starts": starts},
-               "n_cells": len(records), "all_converged": ok_all, "wall_s": time.perf_counter() - t0,
+               "options": options, "n_cells": len(records), "all_converged": ok_all, "wall_s": time.perf_counter() - t0,
                "cells": records}
     paths = [report.write_json(out / f"{stem}_fit.json", payload), report.write_csv(out / f"{stem}_fit.csv", rows)]
     if figure:
@@ -348,6 +361,52 @@ def fit(
     for p in paths:
         typer.echo(f"wrote {p}")
     raise typer.Exit(EXIT_OK if ok_all else EXIT_NUMERICAL)
+
+
+def _fit_transient(contour_file, contours, observations, scene, strain_rate, viscosity, free_names, starts, options,
+                   out, figure, t0):
+    """`capjax fit --transient`: one joint fit of all frames; JSON, CSV (a row per frame) and figure."""
+    import time
+    import types
+    import warnings as _warnings
+
+    import equinox as eqx
+    import jax.numpy as jnp
+    import numpy as np
+
+    import capjax
+    from inverse import report, series
+
+    try:
+        times = [o.time_s for o in observations]
+        with _warnings.catch_warnings():
+            _warnings.simplefilter("ignore")
+            res = series.fit_series(observations, scene, strain_rate, times_s=times if None not in times else None,
+                                    starts=starts, free=free_names, viscosity=viscosity)
+    except ValueError as e:
+        _fail(str(e).replace("forcing_rate", "--strain-rate"))
+    theta = jnp.asarray([res.values[k] for k in scene.names])
+    strain = jnp.asarray(strain_rate * np.asarray(times, float))
+    r, y, ok = eqx.filter_jit(series.transient_states)(scene, theta, strain)
+    shapes = [types.SimpleNamespace(r=np.asarray(r[k]), y=np.asarray(y[k]),
+                                    deformation=float(capjax.deformation(r[k], y[k]))) if bool(ok) else None
+              for k in range(len(times))]
+    typer.echo(f"transient of {len(observations)} frames: " + res.summary().replace("\n", "\n  "))
+    rows = [report.csv_row(o, res, sh, c.frame) for o, sh, c in zip(observations, shapes, contours)]
+    frames = [report.cell_record(o, res, None, c.frame)["observation"] for o, c in zip(observations, contours)]
+    payload = {"capjax_version": capjax.__version__, "command": "fit", "contour_file": str(contour_file),
+               "options": options, "n_frames": len(frames), "all_converged": bool(res.success),
+               "wall_s": time.perf_counter() - t0, "transient": res.to_dict(), "frames": frames,
+               "fitted_D": [None if sh is None else sh.deformation for sh in shapes]}
+    stem = contour_file.stem
+    paths = [report.write_json(out / f"{stem}_fit.json", payload), report.write_csv(out / f"{stem}_fit.csv", rows)]
+    if figure:
+        cells = list(zip(contours, observations, [res] * len(frames), shapes))
+        paths.append(report.fit_figure(out / f"{stem}_fit.png", cells, title=f"{contour_file.name}\ntransient fit "
+                                       f"of {', '.join(free_names)} (N = {scene.n})"))
+    for p in paths:
+        typer.echo(f"wrote {p}")
+    raise typer.Exit(EXIT_OK if res.success else EXIT_NUMERICAL)
 
 
 @app.command()

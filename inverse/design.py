@@ -71,7 +71,7 @@ from capjax.integrate import events
 from capjax.integrate.solve import simulate
 from capjax.membrane import traction
 
-from .fit import FAILED_RESIDUAL, _max_rate, _result_message, _SceneBase, steady_state
+from .fit import FAILED_RESIDUAL, _max_rate, _result_message, _SceneBase, lm_runner, steady_state
 
 EPS0 = 8.8541878128e-12  # F/m
 MAX_DEFORMATION = 0.4  # |D| beyond which steady solves at N ~ 12-16 are not trusted (target range)
@@ -287,16 +287,7 @@ def _design_runner(idx: tuple[int, ...], max_steps: int, rtol: float, atol: floa
         rho = jnp.where(good, rho, FAILED_RESIDUAL)
         return rho, (good, jnp.stack([d, t, g]))
 
-    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
-
-    @eqx.filter_jit
-    def run(p0, args):
-        sol = optx.least_squares(fn, solver, p0, args, has_aux=True, max_steps=max_steps, throw=False,
-                                 options={"jac": "fwd"})
-        info = sol.state.f_info
-        return sol.value, sol.result, sol.stats["num_steps"], info.residual, sol.state.aux, info.jac.as_matrix()
-
-    return run
+    return lm_runner(fn, rtol, atol, max_steps)
 
 
 # --------------------------------------------------------------------------------------------

@@ -20,6 +20,10 @@ $E_s=\mu e a/Ca_f$ (and $G=E_s(1+C)/(2(1+2C))$ for the Skalak law).
   differences can check (they agree to 1e-8). The Newton Jacobian in the shape is taken by
   central differences (`_central_jacobian`: same accuracy, a fraction of the compile time of
   `jax.jacfwd` through the kernels); the derivative in theta is exact (`jax.jvp`).
+* continuation (`warm=WarmStart(...)`, what `fit` uses): Newton starts from a nearby steady
+  state instead of after a trajectory (about 1/20 of the cost), the trajectory being the
+  fallback; `steady_growth_rate` checks that the branch followed is stable (an under-resolved
+  discretisation can have spurious growing modes: the paper's RBC at N = 24).
 * `"forward"`: differentiate through the diffrax trajectory in forward mode
   (`diffrax.ForwardMode`, the natural choice for a Jacobian with two columns).
 * `"reverse"`: through the trajectory in reverse mode (`RecursiveCheckpointAdjoint`).
@@ -29,7 +33,8 @@ stretching, the poles merge, the mesh tangles, Newton fails) is flagged `ok = Fa
 `fit` then returns a large constant residual there, so Levenberg–Marquardt rejects the
 step and shrinks its trust region instead of crashing.
 
-**Fit.** `fit(obs, scene, ...)` runs `optimistix.LevenbergMarquardt` on the residual vector
+**Fit.** `fit(obs, scene, ...)` runs `optimistix.LevenbergMarquardt` (its steps in one compiled
+loop that also moves the warm state to each accepted iterate) on the residual vector
 of `inverse.misfit` from one or several starts (`small_deformation_start` for a spherical
 rest shape uses Barthès-Biesel's slope $D=\frac{15}{2}(2+\nu)Ca_f$, $\nu=C/(1+C)$), keeps the best,
 and reports standard errors from $(J^TJ)^{-1}$ (residuals are already divided by $\sigma$),
@@ -71,6 +76,7 @@ CORRELATION_LIMIT = 0.95
 C_REL_ERROR_LIMIT = 0.5
 GN_STEP_LIMIT = 0.1  # a converged fit's Gauss-Newton step, in standard errors of each parameter
 CORRELATION_FACTOR_LIMIT = 1.3  # warn when correlated residuals make the standard errors this much too small
+UNSTABLE_RATE = 1e-3  # 1/t_H: a fitted steady state whose perturbations grow faster than this is flagged
 
 
 def residual_correlation_factor(rho: np.ndarray, max_lag: int = 25) -> float:
@@ -126,8 +132,9 @@ class _SceneBase(eqx.Module):
     atol: float = eqx.field(static=True, default=1e-7)
     max_steps: int = eqx.field(static=True, default=4000)
     solver: str = eqx.field(static=True, default="tsit5")
-    newton_steps: int = eqx.field(static=True, default=3)  # Newton iterations polishing the steady state
+    newton_steps: int = eqx.field(static=True, default=8)  # most Newton iterations polishing the steady state
     root_tol: float = eqx.field(static=True, default=1e-7)  # largest last Newton update of a converged polish (a)
+    newton_tol: float = eqx.field(static=True, default=1e-10)  # Newton stops once its update is below this (a)
     freeze: float = eqx.field(static=True, default=1e-3)  # modes damped below this by the filter are frozen
     jacobian_step: float = eqx.field(static=True, default=1e-6)  # central-difference step of the steady Jacobian
 
@@ -218,15 +225,34 @@ class FieldScene(_SceneBase):
 
 
 class Steady(eqx.Module):
-    """A steady meridian, whether it is trustworthy, and what it cost."""
+    """A steady state, whether it is trustworthy, and what it cost (`num_steps` = 0: found by
+    Newton from a warm start, no trajectory)."""
 
-    r: jax.Array
-    y: jax.Array
+    state: State
     ok: jax.Array
     t_final: jax.Array
     num_steps: jax.Array
     residual: jax.Array  # max |dx/dt|: at the returned state (trajectory methods), before the last Newton update
     newton_update: jax.Array  # size of the last Newton update (inf: not polished)
+
+    @property
+    def r(self) -> jax.Array:
+        return self.state.r
+
+    @property
+    def y(self) -> jax.Array:
+        return self.state.y
+
+
+class WarmStart(eqx.Module):
+    """A steady state near the one sought (`valid` False: none; the trajectory is run)."""
+
+    state: State
+    valid: jax.Array
+
+    @classmethod
+    def of(cls, steady: Steady) -> "WarmStart":
+        return cls(state=jax.lax.stop_gradient(steady.state), valid=jnp.asarray(steady.ok))
 
 
 class _SpectralGauge(eqx.Module):
@@ -343,6 +369,7 @@ def _newton(theta, x0: State, scene: _SceneBase):
     volume gradient in the unknowns at the *rest* shape (normalised; theta-independent, so the
     bordered root is a smooth function of theta whose implicit derivative is exact): by
     volume conservation it is the left null vector of the Jacobian up to the filtered modes.
+    Iterates until the update is below `scene.newton_tol` or `scene.newton_steps` times.
     Returns the root, the bordered Jacobian at the last iterate, the border and
     (last update, residual before it)."""
     gauge, rate, vol = _steady_problem(scene, x0)
@@ -353,16 +380,22 @@ def _newton(theta, x0: State, scene: _SceneBase):
     w = w / jnp.linalg.norm(w)
     s1 = 1.0
 
-    def body(i, carry):
-        c, _, _ = carry
+    def body(carry):
+        i, c, _, _ = carry
         jr, f = _central_jacobian(lambda cc: rate(cc, theta), c, scene.jacobian_step)
         v, dv = jax.value_and_grad(vol)(c)
         jb = jr + s1 * jnp.outer(w, dv)
         dc = jnp.linalg.solve(jb, -(f + s1 * v * w))
-        return c + dc, jb, jnp.stack([jnp.max(jnp.abs(dc)), jnp.max(jnp.abs(f))])
+        # a NaN update (a singular Jacobian, a tangled trial shape) ends the loop as not converged
+        upd = jnp.where(jnp.all(jnp.isfinite(dc)), jnp.max(jnp.abs(dc)), jnp.inf)
+        return i + 1, c + dc, jb, jnp.stack([upd, jnp.max(jnp.abs(f))])
 
-    init = (c0, jnp.eye(m), jnp.full(2, jnp.inf))
-    c, jb, info = jax.lax.fori_loop(0, scene.newton_steps, body, init)
+    def more(carry):
+        i, _, _, info = carry
+        return (i < scene.newton_steps) & (info[0] > scene.newton_tol) & jnp.isfinite(info[0])
+
+    init = (0, c0, jnp.eye(m), jnp.asarray([1.0, jnp.inf]))
+    _, c, jb, info = jax.lax.while_loop(more, body, init)
     return c, jb, w, s1, info
 
 
@@ -403,47 +436,94 @@ def _no_polish(x0: State, theta):
     return x0, jnp.full(2, jnp.inf)
 
 
-def steady_state(scene: _SceneBase, theta, method: str = "implicit") -> Steady:
-    """The steady shape at physical parameters `theta`, differentiable in `theta` by `method`."""
+def _trajectory_steady(scene: _SceneBase, theta):
+    """`simulate` from the rest shape to the steady event, then the Newton polish."""
+    model0 = scene.model(jax.lax.stop_gradient(theta))
+    traj = simulate(model0, scene.t1, None, solver=scene.solver, rtol=scene.rtol, atol=scene.atol,
+                    max_steps=scene.max_steps, steady_tol=scene.steady_tol)
+    xt = jax.lax.stop_gradient(traj.state_final)
+    reached = _reached(scene, traj) & _finite(xt)
+    # a failed solve is not polished: the rest state stands in (finite), and ok is False
+    x0 = jax.tree.map(lambda a, b: jnp.where(reached, a, b), xt, model0.initial_state())
+    state, info = jax.lax.cond(reached, functools.partial(_polish, scene), _no_polish, x0, theta)
+    return state, info, reached, jnp.asarray(traj.t_final, jnp.float64), jnp.asarray(traj.num_steps, jnp.int64)
+
+
+def _finite(state: State) -> jax.Array:
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in jax.tree.leaves(state)]))
+
+
+def steady_state(scene: _SceneBase, theta, method: str = "implicit", warm: WarmStart | None = None) -> Steady:
+    """The steady shape at physical parameters `theta`, differentiable in `theta` by `method`.
+
+    `warm` (method "implicit" only): a steady state at nearby parameters. Newton starts from
+    it (continuation: about 1/20 of a trajectory's cost) and the trajectory from the rest
+    shape is run only where Newton does not converge. Continuation follows the branch of the
+    warm state; `steady_growth_rate` tells whether that branch is stable."""
     if method not in METHODS:
         raise ValueError(f"method: must be one of {METHODS}, got {method!r}")
+    if warm is not None and method != "implicit":
+        raise ValueError(f"warm: only method 'implicit' uses a warm start, got method {method!r}")
     theta = jnp.asarray(theta, dtype=jnp.float64)
-    kw = dict(solver=scene.solver, rtol=scene.rtol, atol=scene.atol, max_steps=scene.max_steps,
-              steady_tol=scene.steady_tol)
     if method == "implicit":
-        model0 = scene.model(jax.lax.stop_gradient(theta))
-        traj = simulate(model0, scene.t1, None, **kw)
-        xt = jax.lax.stop_gradient(traj.state_final)
-        finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in jax.tree.leaves(xt)]))
-        reached = _reached(scene, traj) & finite
-        # a failed solve is not polished: the rest state stands in (finite), and ok is False
-        x0 = jax.tree.map(lambda a, b: jnp.where(reached, a, b), xt, model0.initial_state())
-        state, info = jax.lax.cond(reached, functools.partial(_polish, scene), _no_polish, x0, theta)
+        if warm is None:
+            state, info, reached, t_final, num_steps = _trajectory_steady(scene, theta)
+        else:
+            state_w, info_w = jax.lax.cond(warm.valid, functools.partial(_polish, scene), _no_polish, warm.state, theta)
+            converged = warm.valid & (jax.lax.stop_gradient(info_w[0]) < scene.root_tol) & _finite(state_w)
+            newton_only = (state_w, info_w, jnp.asarray(True), jnp.asarray(0.0, jnp.float64), jnp.asarray(0, jnp.int64))
+            state, info, reached, t_final, num_steps = jax.lax.cond(
+                converged, lambda: newton_only, lambda: _trajectory_steady(scene, theta))
         # the last Newton update and the residual of the steady problem before it
         newton_update, res = jax.lax.stop_gradient(info[0]), jax.lax.stop_gradient(info[1])
         ok = reached & (newton_update < scene.root_tol)
     else:
         adjoint = diffrax.ForwardMode() if method == "forward" else diffrax.RecursiveCheckpointAdjoint()
-        traj = simulate(scene.model(theta), scene.t1, None, adjoint=adjoint, **kw)
-        state = traj.state_final
+        traj = simulate(scene.model(theta), scene.t1, None, solver=scene.solver, rtol=scene.rtol, atol=scene.atol,
+                        max_steps=scene.max_steps, steady_tol=scene.steady_tol, adjoint=adjoint)
+        state, t_final, num_steps = traj.state_final, traj.t_final, traj.num_steps
         res = _max_rate(scene.model(jax.lax.stop_gradient(theta)), jax.lax.stop_gradient(state))
         ok = _reached(scene, traj)
         newton_update = jnp.asarray(jnp.inf)
     finite = jnp.all(jnp.isfinite(state.r)) & jnp.all(jnp.isfinite(state.y))
-    return Steady(r=state.r, y=state.y, ok=ok & finite, t_final=traj.t_final, num_steps=traj.num_steps, residual=res,
+    return Steady(state=state, ok=ok & finite, t_final=t_final, num_steps=num_steps, residual=res,
                   newton_update=newton_update)
 
 
-def shape_residuals(scene: _SceneBase, obs, theta, method: str = "implicit"):
+def shape_residuals(scene: _SceneBase, obs, theta, method: str = "implicit", warm: WarmStart | None = None):
     """(residual vector, Steady) of the steady shape at `theta` against `obs` (an `Observation`
     or `misfit.ObservedPoints`); a failed solve gives
     the constant `FAILED_RESIDUAL` (zero derivative), so an optimiser rejects the step."""
-    st = steady_state(scene, theta, method)
+    st = steady_state(scene, theta, method, warm)
     r = jnp.where(st.ok, st.r, jnp.asarray(scene.rest_r))
     y = jnp.where(st.ok, st.y, jnp.asarray(scene.rest_y))
     rho = _misfit.observation_residuals(r, y, obs)
     rho = jnp.where(st.ok & jnp.all(jnp.isfinite(rho)), rho, FAILED_RESIDUAL)
     return rho, st
+
+
+@eqx.filter_jit
+def _steady_jit(scene: _SceneBase, theta, warm: WarmStart | None = None) -> Steady:
+    return steady_state(scene, theta, "implicit", warm)
+
+
+@eqx.filter_jit
+def _steady_jacobian(scene: _SceneBase, theta, state: State):
+    _, rate, _ = _steady_problem(scene, state)
+    gauge = _SpectralGauge.create(scene.n, scene.base_model.filter_velocity, scene.freeze)
+    return _central_jacobian(lambda c: rate(c, theta), gauge.unknowns(state), scene.jacobian_step)[0]
+
+
+def steady_growth_rate(scene: _SceneBase, theta, state: State) -> float:
+    r"""Largest growth rate (1/t_H) of a perturbation of the steady `state`: the largest real
+    part of the eigenvalues of the steady problem's Jacobian in the coordinates of
+    `_SpectralGauge`, less the volume mode (the eigenvalue nearest 0: volume is conserved, so
+    the Jacobian is singular along it). Positive: the state is unstable and no trajectory
+    reaches it. Measured for the paper's RBC (C = 10, Ca_e = 0.5, AC field): +0.010 at N = 24,
+    -0.0023 at N = 32, i.e. N = 24 has a spurious unstable mode that N = 32 resolves."""
+    ev = np.linalg.eigvals(np.asarray(_steady_jacobian(scene, jnp.asarray(theta, jnp.float64), state)))
+    ev = np.delete(ev, np.argmin(np.abs(ev)))
+    return float(np.max(ev.real)) if ev.size else -math.inf
 
 
 # --------------------------------------------------------------------------------------------
@@ -475,6 +555,7 @@ class FitResult:
     starts_tried: list[dict] = dataclasses.field(default_factory=list)
     gauss_newton_step_in_se: float = math.nan  # ~0 at a minimum (see GN_STEP_LIMIT)
     residual_correlation_factor: float = math.nan  # ~1 for independent noise (see residual_correlation_factor)
+    growth_rate: float = math.nan  # 1/t_H, of the fitted steady state (< 0: stable; see steady_growth_rate)
     shape_r_um: list[float] | None = None  # the fitted steady meridian (nodes, north to south pole), in µm,
     shape_y_um: list[float] | None = None  # axial coordinate from its volume centroid (the observation's frame)
 
@@ -535,78 +616,104 @@ def small_deformation_start(obs: Observation, scene: _SceneBase, C: float = 1.0)
 # the fit
 
 
-def _physical(values, rel, free, names, obs, viscosity, strain_rate, cov, idx):
+def _physical(values, rel, free, names, radius_um, viscosity, strain_rate, cov):
+    r"""$E_s=\mu s a/Ca$ and $G$ with standard errors; $s$ is the strain rate $e$ (flow) or, for a
+    field scene, $\varepsilon_e\varepsilon_0E_0^2/\mu$ (then $\mu s=\varepsilon_e\varepsilon_0E_0^2$)."""
     out = {}
-    if viscosity is None or strain_rate is None or names[0] != "Ca_f":
+    if viscosity is None or strain_rate is None:
         return out
-    a = obs.radius_um * 1e-6
-    ca, c = values["Ca_f"], values["C"]
+    a = radius_um * 1e-6
+    ca, c = values[names[0]], values["C"]
     es = viscosity * strain_rate * a / ca  # N/m
-    se_ca = rel.get("Ca_f", 0.0) or 0.0
+    se_ca = rel.get(names[0], 0.0) or 0.0
     out["E_s"] = {"value": es * 1e6, "units": "uN/m", "rel_stderr": se_ca}
     g = es * (1.0 + c) / (2.0 * (1.0 + 2.0 * c))
     # log G = log E_s + log(1+C) - log(1+2C): gradient in (log Ca, log C)
     dlc = c / (1.0 + c) - 2.0 * c / (1.0 + 2.0 * c)
-    grad = {"Ca_f": -1.0, "C": dlc}
+    grad = {names[0]: -1.0, "C": dlc}
     gv = np.array([grad[k] for k in free])
     var = float(gv @ cov @ gv) if cov is not None and cov.size else 0.0
     out["G"] = {"value": g * 1e6, "units": "uN/m", "rel_stderr": math.sqrt(max(var, 0.0))}
-    out["a"] = {"value": obs.radius_um, "units": "um", "rel_stderr": 0.0}
+    out["a"] = {"value": radius_um, "units": "um", "rel_stderr": 0.0}
     return out
 
 
+def lm_runner(fn, rtol: float, atol: float, max_steps: int, jac: str = "fwd", follow=None):
+    """A jitted `optimistix.LevenbergMarquardt` solve of `fn(p, args) -> (residuals, aux)`; `run(p0,
+    args)` returns the estimate, the result code, the steps, and the residuals, aux and Jacobian at
+    the accepted iterate (as the solver holds them). Shared by the steady, time-series and design fits.
+
+    `follow(args, aux) -> args`: after every LM step the arguments are updated from the aux at the
+    accepted iterate (continuation: the warm steady state follows the iterate), in the same
+    compiled loop (the solver's own `init`/`step`, as `optimistix.least_squares` runs them)."""
+    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+    options = {"jac": jac}
+
+    if follow is None:
+        @eqx.filter_jit
+        def run(p0, args):
+            sol = optx.least_squares(fn, solver, p0, args, has_aux=True, max_steps=max_steps, throw=False,
+                                     options=options)
+            info = sol.state.f_info
+            return sol.value, sol.result, sol.stats["num_steps"], info.residual, sol.state.aux, info.jac.as_matrix()
+
+        return run
+
+    @eqx.filter_jit
+    def run_following(p0, args):
+        tags = frozenset()
+        # as `optimistix.least_squares` prepares its function (the Jacobian's jaxpr must be stable)
+        f = eqx.filter_closure_convert(fn, p0, args)
+        f_struct, aux_struct = f.out_struct
+        state0 = solver.init(f, p0, args, options, f_struct, aux_struct, tags)
+        dyn0, static = eqx.partition(state0, eqx.is_array)
+
+        def cond(carry):
+            _, dyn, _ = carry
+            return ~dyn.terminate & (dyn.num_steps < max_steps)
+
+        args_dyn, args_static = eqx.partition(args, eqx.is_array)  # the scene's Python floats stay static
+
+        def body(carry):
+            y, dyn, a_dyn = carry
+            a = eqx.combine(a_dyn, args_static)
+            y, state, _ = solver.step(f, y, a, options, eqx.combine(dyn, static), tags)
+            return y, eqx.filter(state, eqx.is_array), eqx.filter(follow(a, state.aux), eqx.is_array)
+
+        y, dyn, _ = jax.lax.while_loop(cond, body, (p0, dyn0, args_dyn))
+        state = eqx.combine(dyn, static)
+        result = optx.RESULTS.where(state.terminate, state.result, optx.RESULTS.nonlinear_max_steps_reached)
+        info = state.f_info
+        return y, result, state.num_steps, info.residual, state.aux, info.jac.as_matrix()
+
+    return run_following
+
+
+def _follow_steady(args, steady: "Steady"):
+    """Continuation: the warm state of the LM arguments becomes the accepted iterate's steady state."""
+    sc, fixed_theta, data, warm = args
+    good = steady.ok
+    state = jax.tree.map(lambda a, b: jnp.where(good, a, b), jax.lax.stop_gradient(steady.state), warm.state)
+    return sc, fixed_theta, data, WarmStart(state=state, valid=warm.valid | good)
+
+
 @functools.lru_cache(maxsize=None)
-def _lm_runner(method: str, idx: tuple[int, ...], max_steps: int, rtol: float, atol: float):
+def _lm_runner(method: str, idx: tuple[int, ...], max_steps: int, rtol: float, atol: float, continuation: bool):
     """The compiled Levenberg–Marquardt solve (one per method and set of free parameters; jit
     then caches per scene structure and padded observation size, `misfit.padded_size`)."""
 
     def fn(p, args):
-        sc, fixed_theta, data = args
-        rho, st = shape_residuals(sc, data, fixed_theta.at[jnp.asarray(idx)].set(jnp.exp(p)), method)
-        return rho, (st.ok, st.r, st.y)
+        sc, fixed_theta, data, warm = args
+        rho, st = shape_residuals(sc, data, fixed_theta.at[jnp.asarray(idx)].set(jnp.exp(p)), method, warm)
+        return rho, st
 
-    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
-
-    @eqx.filter_jit
-    def run(p0, args):
-        sol = optx.least_squares(fn, solver, p0, args, has_aux=True, max_steps=max_steps, throw=False,
-                                 options={"jac": "bwd" if method == "reverse" else "fwd"})
-        # residuals, Jacobian and ok flag at the accepted iterate, as the solver holds them
-        info = sol.state.f_info
-        return sol.value, sol.result, sol.stats["num_steps"], info.residual, sol.state.aux, info.jac.as_matrix()
-
-    return run
+    return lm_runner(fn, rtol, atol, max_steps, "bwd" if method == "reverse" else "fwd",
+                     _follow_steady if continuation else None)
 
 
-def fit(obs: Observation, scene: _SceneBase, *, starts: list[dict] | None = None, free: tuple[str, ...] | None = None,
-        method: str = "implicit", max_steps: int = 40, rtol: float = 1e-4, atol: float = 1e-4,
-        viscosity: float | None = None, strain_rate: float | None = None,
-        scale_by_residuals: bool = False, correlated_noise: bool = False, restarts: int = 3) -> FitResult:
-    """Levenberg–Marquardt fit of the steady shape of `scene` to `obs`.
-
-    - `starts`: list of dicts {name: value} (physical values; missing names default to the
-      small-deformation start); the fit with the smallest chi2 is kept. Default: one
-      small-deformation start at C = 1.
-    - `free`: names fitted (others fixed at their start value). Default: all.
-    - `method`: derivative of the steady state, see `steady_state`.
-    - `viscosity` (Pa s) and `strain_rate` (1/s): give E_s and G in physical units.
-    - `scale_by_residuals`: multiply the covariance by chi2/(M-k), i.e. estimate sigma
-      from the residuals instead of trusting sigma_edge.
-    - `correlated_noise`: multiply the covariance by f^2, f = `residual_correlation_factor` of
-      the residuals at the estimate (always reported; a warning above CORRELATION_FACTOR_LIMIT).
-    - `restarts`: LM is restarted from where it stopped (fresh trust region) while the
-      Gauss–Newton step there exceeds `GN_STEP_LIMIT` standard errors; the result is
-      flagged not converged if it still does."""
-    names = scene.names
-    free = tuple(names) if free is None else tuple(free)
-    for k in free:
-        if k not in names:
-            raise ValueError(f"free: unknown parameter {k!r}; this scene has {names}")
-    if not free:
-        raise ValueError("free: nothing to fit")
-    if starts is None:
-        starts = [small_deformation_start(obs, scene)]
-    base = small_deformation_start(obs, scene)
+def checked_starts(names, free, starts: list[dict], base: dict) -> list[dict]:
+    """The starts completed by `base` (the small-deformation start), checked: known names, and
+    positive values for the fitted (log-parametrised) ones."""
     starts = [{**base, **s} for s in starts]
     for s in starts:
         for k, v in s.items():
@@ -614,10 +721,46 @@ def fit(obs: Observation, scene: _SceneBase, *, starts: list[dict] | None = None
                 raise ValueError(f"starts: unknown parameter {k!r}")
             if k in free and not (np.isfinite(v) and v > 0):
                 raise ValueError(f"starts: {k} must be positive (fitted in logarithm), got {v!r}")
+    return starts
+
+
+def fit(obs: Observation, scene: _SceneBase, *, starts: list[dict] | None = None, free: tuple[str, ...] | None = None,
+        method: str = "implicit", max_steps: int = 40, rtol: float = 1e-4, atol: float = 1e-4,
+        viscosity: float | None = None, strain_rate: float | None = None,
+        scale_by_residuals: bool = False, correlated_noise: bool = False, restarts: int = 3,
+        continuation: bool = True) -> FitResult:
+    """Levenberg–Marquardt fit of the steady shape of `scene` to `obs`.
+
+    - `starts`: list of dicts {name: value} (physical values; missing names default to the
+      small-deformation start); the fit with the smallest chi2 is kept. Default: one
+      small-deformation start at C = 1.
+    - `free`: names fitted (others fixed at their start value). Default: all.
+    - `method`: derivative of the steady state, see `steady_state`.
+    - `viscosity` (Pa s) and `strain_rate` (1/s): give E_s and G in physical units (field scene:
+      `strain_rate` = eps_e eps0 E0^2 / viscosity, so that viscosity x rate is the Maxwell stress).
+    - `scale_by_residuals`: multiply the covariance by chi2/(M-k), i.e. estimate sigma
+      from the residuals instead of trusting sigma_edge.
+    - `correlated_noise`: multiply the covariance by f^2, f = `residual_correlation_factor` of
+      the residuals at the estimate (always reported; a warning above CORRELATION_FACTOR_LIMIT).
+    - `restarts`: LM is restarted from where it stopped (fresh trust region) while the
+      Gauss–Newton step there exceeds `GN_STEP_LIMIT` standard errors; the result is
+      flagged not converged if it still does.
+    - `continuation` (method "implicit"): each start's steady state is found once by a
+      trajectory; every trial step of LM then starts Newton from the last accepted steady
+      state (`steady_state(warm=...)`), falling back to the trajectory where Newton fails.
+      The warm state follows LM's accepted iterate, step by step (`lm_runner(follow=...)`).
+      The estimate's steady state is checked for stability (`steady_growth_rate`)."""
+    names = scene.names
+    free = tuple(names) if free is None else tuple(free)
+    for k in free:
+        if k not in names:
+            raise ValueError(f"free: unknown parameter {k!r}; this scene has {names}")
+    if not free:
+        raise ValueError("free: nothing to fit")
+    starts = checked_starts(names, free, starts or [{}], small_deformation_start(obs, scene))
     idx = tuple(names.index(k) for k in free)
     data = _misfit.ObservedPoints.of(obs, pad=True)
     m_obs = int(np.asarray(obs.r).size)
-    run = _lm_runner(method, idx, int(max_steps), float(rtol), float(atol))
 
     def theta_of(p, fixed_theta):
         return fixed_theta.at[jnp.asarray(idx)].set(jnp.exp(p))
@@ -625,13 +768,18 @@ def fit(obs: Observation, scene: _SceneBase, *, starts: list[dict] | None = None
     tried = []
     best = None
     t0 = time.perf_counter()
+    warm_start = continuation and method == "implicit"
+    run = _lm_runner(method, idx, int(max_steps), float(rtol), float(atol), warm_start)
     for s in starts:
         fixed_theta = jnp.asarray([float(s[k]) for k in names])
         p = jnp.log(jnp.asarray([float(s[k]) for k in free]))
+        warm = WarmStart.of(_steady_jit(scene, fixed_theta)) if warm_start else None
         nsteps_total = 0
         for attempt in range(restarts + 1):
-            p, result, nsteps, rho, (ok, r_fit, y_fit), jac = jax.block_until_ready(
-                run(p, (scene, fixed_theta, data)))
+            p, result, nsteps, rho, st_fit, jac = jax.block_until_ready(run(p, (scene, fixed_theta, data, warm)))
+            ok = st_fit.ok
+            if warm_start and bool(ok):
+                warm = WarmStart.of(st_fit)
             rho, jac = rho[:m_obs], jac[:m_obs]  # drop the padding (zero rows)
             nsteps_total += int(nsteps)
             gn = _gauss_newton_step_in_se(np.asarray(jac), np.asarray(rho)) if bool(ok) else math.inf
@@ -646,11 +794,34 @@ def fit(obs: Observation, scene: _SceneBase, *, starts: list[dict] | None = None
                "gauss_newton_step_in_se": gn}
         tried.append(rec)
         if best is None or chi2 < best[0]:
-            best = (chi2, s, fixed_theta, p, result, nsteps, rho, ok, jac, r_fit, y_fit)
-    wall = time.perf_counter() - t0
-    chi2, s, fixed_theta, p, result, nsteps, rho, ok, jac, r_fit, y_fit = best
+            best = (chi2, s, fixed_theta, p, result, nsteps, rho, ok, jac, st_fit)
+    chi2, s, fixed_theta, p, result, nsteps, rho, ok, jac, st_fit = best
     theta = np.asarray(theta_of(p, fixed_theta))
+    growth = steady_growth_rate(scene, theta, st_fit.state) if method == "implicit" and bool(ok) else math.nan
+    wall = time.perf_counter() - t0
     values = {k: float(theta[i]) for i, k in enumerate(names)}
+    red, cov, rel, corr, fcorr, warn, success, gn, msg = _uncertainty(
+        chi2, rho, jac, ok, result, free, names, obs.sigma_edge_um, scale_by_residuals, correlated_noise, restarts)
+    m = int(rho.size)
+    if growth > UNSTABLE_RATE:
+        warn.append(f"the fitted steady state is unstable (growth rate {growth:.3g}/t_H > {UNSTABLE_RATE:g}): no "
+                    f"trajectory reaches it; at N = {scene.n} the shape is probably under-resolved (raise n)")
+    for w in warn:
+        warnings.warn(w, stacklevel=2)
+    phys = _physical(values, rel, free, names, obs.radius_um, viscosity, strain_rate, cov) if bool(ok) else {}
+    return FitResult(names=tuple(names), values=values, rel_stderr=rel, correlation=corr, free=free, chi2=chi2,
+                     n_points=m, reduced_chi2=red, rms_distance_um=float(np.sqrt(chi2 / m) * obs.sigma * obs.radius_um)
+                     if bool(ok) else math.nan, success=success, message=msg,
+                     n_steps=int(nsteps), wall_s=wall, n_nodes=scene.n, method=method,
+                     start={kk: float(v) for kk, v in s.items()}, physical=phys, warnings=warn, starts_tried=tried,
+                     residual_correlation_factor=fcorr, growth_rate=growth,
+                     gauss_newton_step_in_se=gn, **_fitted_shape(st_fit.r, st_fit.y, obs, bool(ok)))
+
+
+def _uncertainty(chi2, rho, jac, ok, result, free, names, sigma_edge_um, scale_by_residuals, correlated_noise,
+                 restarts, what="steady state"):
+    """Covariance, standard errors, correlation, convergence checks and warnings at an LM estimate
+    (shared by the steady and the time-series fit)."""
     m, k = int(rho.size), len(free)
     red = chi2 / max(m - k, 1)
     jac = np.asarray(jac)
@@ -686,28 +857,22 @@ def fit(obs: Observation, scene: _SceneBase, *, starts: list[dict] | None = None
             warn.append(f"{cname} is not identifiable from this data (relative standard error "
                         f"{100 * rel[cname]:.0f} % > {100 * C_REL_ERROR_LIMIT:.0f} %)")
         if not scale_by_residuals and (red > 3.0 or red < 0.2):
-            warn.append(f"chi2/(M-k) = {red:.3g}: the noise model (sigma_edge = {obs.sigma_edge_um:g} um) does not "
+            warn.append(f"chi2/(M-k) = {red:.3g}: the noise model (sigma_edge = {sigma_edge_um:g} um) does not "
                         "match the residuals; standard errors are unreliable (try scale_by_residuals=True)")
     else:
-        warn.append("the forward solve failed at the final parameters (no steady state); no estimate")
-    success = bool(ok) and bool(result == optx.RESULTS.successful)
-    if not success and bool(ok):
-        warn.append(f"Levenberg–Marquardt did not converge: {_result_message(result)}")
+        warn.append(f"the forward solve failed at the final parameters (no {what}); no estimate")
+    # converged = at the minimum to a fraction of the standard error (the Gauss–Newton step there),
+    # whatever LM's own stopping test said (it can run out of steps on round-off-sized steps)
     gn = _gauss_newton_step_in_se(jac, np.asarray(rho)) if bool(ok) else math.inf
+    success = bool(ok) and gn < GN_STEP_LIMIT
     if bool(ok) and gn >= GN_STEP_LIMIT:
-        success = False
         warn.append(f"not at the minimum: the Gauss–Newton step from the estimate is {gn:.2g} standard errors "
-                    f"(after {restarts} restarts); try other starts or more max_steps")
-    for w in warn:
-        warnings.warn(w, stacklevel=2)
-    phys = _physical(values, rel, free, names, obs, viscosity, strain_rate, cov, idx) if bool(ok) else {}
-    return FitResult(names=tuple(names), values=values, rel_stderr=rel, correlation=corr, free=free, chi2=chi2,
-                     n_points=m, reduced_chi2=red, rms_distance_um=float(np.sqrt(chi2 / m) * obs.sigma * obs.radius_um)
-                     if bool(ok) else math.nan, success=success, message=_result_message(result),
-                     n_steps=int(nsteps), wall_s=wall, n_nodes=scene.n, method=method,
-                     start={kk: float(v) for kk, v in s.items()}, physical=phys, warnings=warn, starts_tried=tried,
-                     residual_correlation_factor=fcorr,
-                     gauss_newton_step_in_se=gn, **_fitted_shape(r_fit, y_fit, obs, bool(ok)))
+                    f"(after {restarts} restarts; Levenberg–Marquardt: {_result_message(result)}); try other starts "
+                    "or more max_steps")
+    msg = _result_message(result)
+    if success and msg != "converged":
+        msg = f"at the minimum (Gauss–Newton step {gn:.1e} se; LM stopped on: {msg})"
+    return red, cov, rel, corr, fcorr, warn, success, gn, msg
 
 
 def _fitted_shape(r, y, obs, ok: bool) -> dict:

@@ -297,6 +297,93 @@ def test_forward_and_reverse_mode_through_the_trajectory_match_central_differenc
 # recovery
 
 
+def test_warm_start_is_refused_for_the_trajectory_methods_before_any_compile():
+    scene = F.ExtensionalFlowScene.create("sphere", 12)
+    warm = F.WarmStart(state=scene.base_model.initial_state(), valid=jnp.asarray(True))
+    with pytest.raises(ValueError, match="warm: only method 'implicit'"):
+        F.steady_state(scene, jnp.asarray([0.02, 1.0]), "forward", warm)
+
+
+@pytest.mark.slow
+def test_warm_started_steady_state_is_the_trajectory_one_and_its_derivative_matches_central_differences():
+    # Continuation: Newton from the steady state at Ca_f = 0.02 finds the one at 0.023 with no
+    # trajectory (num_steps = 0), and it is the root that trajectory + polish reach from the rest
+    # shape (measured 2e-9 a apart: the filter-frozen top modes differ; assert 1e-7). Its implicit
+    # derivative matches central differences of warm-started solves (h = 1e-4, as in the test of
+    # the cold path above: assert 1e-6 relative). An invalid warm start falls back on the trajectory.
+    scene = F.ExtensionalFlowScene.create("sphere", 16)
+    solve = eqx.filter_jit(lambda th, sc, w: F.steady_state(sc, th, "implicit", w))
+    warm = F.WarmStart.of(solve(jnp.asarray([0.02, 1.0]), scene, None))
+    th = jnp.asarray([0.023, 1.0])
+    cold, hot = solve(th, scene, None), solve(th, scene, warm)
+    assert bool(cold.ok) and bool(hot.ok)
+    assert int(hot.num_steps) == 0 < int(cold.num_steps)
+    assert max(float(jnp.max(jnp.abs(hot.r - cold.r))), float(jnp.max(jnp.abs(hot.y - cold.y)))) < 1e-7
+    invalid = F.WarmStart(state=warm.state, valid=jnp.asarray(False))
+    assert int(solve(th, scene, invalid).num_steps) > 0
+
+    rt, yt = _p2_meridian(32, 0.25)
+    x, y = O.synthetic_contour(rt, yt, 80, radius_um=4.0)
+    obs = M.ObservedPoints.of(O.meridian_from_contour(O.contour_from_arrays(x, y, "um"), 0.02))
+    p = jnp.log(th)
+    f = eqx.filter_jit(lambda p, sc, d, w: F.shape_residuals(sc, d, jnp.exp(p), "implicit", w)[0])
+    jac = eqx.filter_jit(lambda p, sc, d, w: jax.jacfwd(lambda q: F.shape_residuals(sc, d, jnp.exp(q), "implicit", w)[0])(p))
+    j = np.asarray(jac(p, scene, obs, warm))
+    h = 1e-4
+    for k in range(2):
+        e = jnp.zeros(2).at[k].set(h)
+        fd = (np.asarray(f(p + e, scene, obs, warm)) - np.asarray(f(p - e, scene, obs, warm))) / (2 * h)
+        assert np.abs(j[:, k] - fd).max() < 1e-6 * np.abs(fd).max(), (k, np.abs(j[:, k] - fd).max())
+
+
+@pytest.mark.slow
+def test_steady_growth_rate_is_the_decay_rate_of_a_perturbation_along_the_slowest_mode():
+    # Independent of the eigen-analysis: perturb the steady capsule (N = 12, Ca_f = 0.02) along the
+    # slowest eigenvector by 3e-3 and integrate; max |dr/dt| then decays at that eigenvalue.
+    # Measured -0.0823 against the eigenvalue -0.0829 (at amplitude 1e-2 the nonlinear terms give
+    # -0.089); assert 3 %. The volume mode (eigenvalue ~1e-5) is the one left out.
+    from capjax.capsule import State
+
+    n = 12
+    scene = F.ExtensionalFlowScene.create("sphere", n)
+    th = jnp.asarray([0.02, 1.0])
+    st = eqx.filter_jit(lambda th, sc: F.steady_state(sc, th))(th, scene)
+    growth = F.steady_growth_rate(scene, th, st.state)
+    ev, vec = np.linalg.eig(np.asarray(F._steady_jacobian(scene, th, st.state)))
+    slow = [i for i in np.argsort(-ev.real) if abs(ev[i]) > 1e-4][0]
+    assert growth == pytest.approx(ev[slow].real, rel=1e-12) and growth < 0
+    gauge = F._SpectralGauge.create(n, scene.base_model.filter_velocity, scene.freeze)
+    v = np.real(vec[:, slow])
+    x0 = gauge.state(gauge.unknowns(st.state) + 3e-3 * jnp.asarray(v / np.abs(v).max()), st.state)
+    model = scene.model(th)
+    ts = np.linspace(0.0, 25.0, 26)
+    traj = capjax.simulate(model, 25.0, ts, state0=x0, rtol=1e-10, atol=1e-12, steady_tol=None)
+    rate = jax.vmap(lambda r, y: jnp.max(jnp.abs(model.vector_field(0.0, State(r=r, y=y)).r)))(
+        traj.states.r[:ts.size], traj.states.y[:ts.size])
+    sel = ts > 3
+    slope = np.polyfit(ts[sel], np.log(np.asarray(rate)[sel]), 1)[0]
+    assert slope == pytest.approx(growth, rel=0.03)
+
+
+@pytest.mark.slow
+def test_an_under_resolved_rbc_steady_state_is_flagged_unstable():
+    # The paper's RBC in the AC field (C = 10, Ca_e = 0.5): at N = 24 the steady state that the
+    # trajectory reaches carries a spurious growing mode (measured +0.0103/t_H), at N = 32 it is
+    # stable (-0.0023/t_H; the next resolution N = 48 gives -0.0023). Sign is what matters.
+    from pathlib import Path
+
+    sc = capjax.Scene.from_toml(Path(__file__).resolve().parents[1] / "examples" / "rbc_ac_C10_Ca0.5.toml")
+    rates = {}
+    for n in (24, 32):
+        scene = F.FieldScene.create(sc.electric_field(), rest="discocyte", n=n, bending=capjax.Bending(sc.kappa_b),
+                                    kinematic_factor=sc.kinematic_factor_used())
+        th = jnp.asarray([0.5, 10.0])
+        st = eqx.filter_jit(lambda th, sc: F.steady_state(sc, th))(th, scene)
+        assert bool(st.ok)
+        rates[n] = F.steady_growth_rate(scene, th, st.state)
+    assert rates[24] > F.UNSTABLE_RATE and rates[32] < 0, rates
+
+
 @pytest.fixture(scope="module")
 def synthetic_observation():
     # truth at N = 16 (Ca_f = 0.02, C = 1), traced at 140 contour points (not the node count),
@@ -335,6 +422,34 @@ def test_recovers_capillary_number_from_a_noisy_synthetic_shape(synthetic_observ
     r_fit, y_fit = (jnp.asarray(v) / obs.radius_um for v in (res.shape_r_um, res.shape_y_um))
     assert len(res.shape_r_um) == 13
     assert float(M.rms_distance(r_fit, y_fit, obs)) * obs.radius_um < 0.03
+
+
+@pytest.mark.slow
+def test_continuation_fit_gives_the_estimate_of_the_trajectory_fit(synthetic_observation):
+    # The same LM fit with each trial solved by Newton from the last steady state (default) and
+    # by a trajectory from the rest shape: the estimates agree far inside the standard error
+    # (both roots are Newton-converged to 1e-10; the LM tolerance is 1e-4: assert 1e-3 of se).
+    scene = F.ExtensionalFlowScene.create("sphere", 12)
+    kw = dict(free=("Ca_f",), starts=[{"C": 1.0}])
+    hot = F.fit(synthetic_observation, scene, **kw)
+    cold = F.fit(synthetic_observation, scene, continuation=False, **kw)
+    assert hot.success and cold.success
+    se = hot.rel_stderr["Ca_f"]
+    assert abs(hot.values["Ca_f"] / cold.values["Ca_f"] - 1.0) < 1e-3 * se
+    assert hot.growth_rate < 0 and np.isfinite(hot.growth_rate)
+    assert '"growth_rate"' in hot.to_json()
+
+
+@pytest.mark.slow
+def test_a_fit_that_does_not_reach_the_minimum_says_so(synthetic_observation):
+    # two LM steps from Ca_f = 0.005 (truth 0.02) cannot reach the minimum: not converged, with the
+    # Gauss–Newton step from the estimate (in standard errors) in the warning
+    scene = F.ExtensionalFlowScene.create("sphere", 12)
+    with pytest.warns(UserWarning, match="not at the minimum: the Gauss–Newton step from the estimate is"):
+        res = F.fit(synthetic_observation, scene, free=("Ca_f",), starts=[{"Ca_f": 0.005, "C": 1.0}], max_steps=2,
+                    restarts=0)
+    assert not res.success and "NOT converged" in res.summary()
+    assert res.gauss_newton_step_in_se > F.GN_STEP_LIMIT
 
 
 @pytest.mark.slow

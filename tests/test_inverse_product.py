@@ -13,6 +13,7 @@ import warnings
 from pathlib import Path
 
 import matplotlib.image as mpimg
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -25,6 +26,7 @@ from inverse import report
 EXAMPLES = Path(__file__).parent.parent / "examples"
 CONTOUR = EXAMPLES / "observed_contour_sphere_Ca0.02_C1.csv"
 PIXELS = EXAMPLES / "observed_contour_sphere_pixels.csv"
+TRANSIENT = EXAMPLES / "observed_transient_sphere_Ca0.02_C1.csv"
 runner = CliRunner()
 
 # forward check accuracy: it stops at max |dx/dt| < steady_tol = 1e-5 (a/t_H); the slowest
@@ -201,6 +203,9 @@ def test_cli_design_bad_input_exits_2_with_the_problem_named(tmp_path, args, mat
     ((CONTOUR, "--sigma-edge", 0.02, "--viscosity", 1e-3), "--viscosity and --strain-rate: give both"),
     ((CONTOUR, "--sigma-edge", "-1 um"), "sigma_edge: must be a positive length"),
     ((CONTOUR, "--sigma-edge", 0.02, "--axis", "diagonal"), "axis: must be 'major', 'minor' or an angle"),
+    ((TRANSIENT, "--sigma-edge", 0.02, "--transient"), "--transient: needs --strain-rate"),
+    ((PIXELS, "--sigma-edge", 0.02, "--transient", "--viscosity", 1e-3, "--strain-rate", 100),
+     "times_s: must be finite, > 0 s"),
 ])
 def test_cli_fit_bad_input_exits_2_with_the_problem_named(tmp_path, args, match):
     res = _invoke("fit", *args, "--out", tmp_path)
@@ -271,6 +276,26 @@ def test_cli_fit_of_the_example_contour_and_of_a_two_frame_pixel_file(tmp_path):
     assert [r["frame"] for r in rows] == ["0", "1"] and [float(r["time_s"]) for r in rows] == [0.0, 0.5]
     assert all(abs(float(r["Ca_f"]) / 0.02 - 1) < 0.03 for r in rows)
     assert not (tmp_path / f"{PIXELS.stem}_fit.png").exists()
+
+
+@pytest.mark.slow
+def test_cli_transient_fit_of_the_example_frames(tmp_path):
+    # the shipped transient (4 frames, truth Ca_f = 0.02, C = 1 at N = 16), both parameters, N = 12:
+    # measured Ca_f = 0.019803 +/- 0.8 %, C = 1.157 +/- 9.7 % (docs/inverse.md 'Time series')
+    res = _invoke("fit", TRANSIENT, "--transient", "--free", "Ca_f,C", "--sigma-edge", 0.02, "--viscosity", 1e-3,
+                  "--strain-rate", 100, "--n", 12, "--out", tmp_path)
+    assert res.exit_code == 0, res.output
+    d = json.loads((tmp_path / f"{TRANSIENT.stem}_fit.json").read_text())
+    assert d["n_frames"] == 4 and d["all_converged"] and d["options"]["transient"]
+    par = d["transient"]["parameters"]
+    assert abs(np.log(par["Ca_f"]["value"] / 0.02)) < 3 * par["Ca_f"]["rel_stderr"] + 5e-3
+    assert abs(np.log(par["C"]["value"])) < 3 * par["C"]["rel_stderr"] + 5e-3 and par["C"]["rel_stderr"] < 0.5
+    with open(tmp_path / f"{TRANSIENT.stem}_fit.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [float(r["time_s"]) for r in rows] == [4e-4, 1e-3, 2e-3, 4e-3]
+    # the fitted frames deform as observed (D of noisy points is biased low by ~0.004, see above)
+    assert all(abs(float(r["fitted_D_forward"]) - float(r["observed_D"])) < 0.01 for r in rows)
+    assert mpimg.imread(tmp_path / f"{TRANSIENT.stem}_fit.png").shape[0] > 100
 
 
 @pytest.mark.slow

@@ -1,0 +1,201 @@
+r"""Fit membrane properties to a time series of shapes: the transient after the flow or the
+field is switched on at $t=0$ on the capsule at rest.
+
+The frames $k$ are observed at times $t_k$ (s, since the onset). The simulated shape at $t_k$ is
+the trajectory from the rest shape at $\hat t_k=t_k/t_H$, $t_H=\mu a/E_s$. With the forcing's rate
+$s$ (the strain rate $e$ in extensional flow; $\varepsilon_e\varepsilon_0E_0^2/\mu$ in a field)
+the capillary number is $Ca=\mu s a/E_s$, so $\hat t_k=s\,t_k/Ca$: in the forcing's time
+$T=s\,t$ the dynamics is $d\mathbf x/dT=\mathbf f(\mathbf x;\theta)/Ca$, and the frames sit at
+fixed $T_k=s\,t_k$ whatever the trial parameters (the model's kinematic factor is divided by
+$Ca$). Unlike a steady shape, a transient carries the time scale $t_H$, hence the viscosity
+ratio $\lambda$ must be right (give it to the scene) and $E_s$ follows from $\mu$ and $s$ even in a
+field.
+
+Residuals: every frame's misfit of `inverse.misfit` (normal distances to the spectral
+interpolant, arc-length weighted, in units of that frame's noise), concatenated; each frame is
+centred on its own volume centroid (the simulation removes the drift of the centroid).
+Derivative: forward mode through the diffrax trajectory (`diffrax.ForwardMode`, one pass for
+the two parameter tangents); the solve stops on the same failure events as `capjax.simulate`
+and a failed trial step gets the constant residual `FAILED_RESIDUAL`, so LM rejects it.
+
+Scenes with a membrane charge state (non-periodic field scenes) are refused: their charging
+runs on its own clock, which the rescaling would distort.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+import warnings
+from collections.abc import Sequence
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from capjax.integrate.solve import simulate
+
+from . import misfit as _misfit
+from .fit import (FAILED_RESIDUAL, GN_STEP_LIMIT, FitResult, _fitted_shape, _gauss_newton_step_in_se, _physical,
+                  _result_message, _SceneBase, _uncertainty, checked_starts, lm_runner, small_deformation_start)
+from .observe import Observation
+
+
+class Frames(eqx.Module):
+    """The observed frames as one pytree: points padded to a common size (zero weight), and the
+    forcing's time $T_k=s\\,t_k$ of each frame (strictly increasing, > 0)."""
+
+    points: _misfit.ObservedPoints  # leaves of shape (K, m)
+    strain: jax.Array  # (K,)
+    counts: tuple[int, ...] = eqx.field(static=True)  # real points per frame
+
+    @classmethod
+    def of(cls, observations: Sequence[Observation], times_s, forcing_rate: float) -> "Frames":
+        pts = [_misfit.ObservedPoints.of(o, pad=False) for o in observations]
+        m = _misfit.padded_size(max(int(p.r.size) for p in pts))
+        counts = tuple(int(p.r.size) for p in pts)
+
+        def pad(p):
+            extra = m - int(p.r.size)
+            return _misfit.ObservedPoints(
+                jnp.concatenate([p.r, jnp.full(extra, p.r[-1])]), jnp.concatenate([p.y, jnp.full(extra, p.y[-1])]),
+                jnp.concatenate([p.weights, jnp.zeros(extra)]), p.sigma)
+
+        stacked = jax.tree.map(lambda *a: jnp.stack(a), *[pad(p) for p in pts])
+        return cls(points=stacked, strain=jnp.asarray(forcing_rate * np.asarray(times_s, float)), counts=counts)
+
+
+def _check(observations, times_s, forcing_rate, scene):
+    if not isinstance(scene, _SceneBase):
+        raise TypeError(f"scene: an ExtensionalFlowScene or FieldScene, got {type(scene).__name__}")
+    if scene.base_model.initial_state().charge is not None:
+        raise ValueError("scene: a time-series fit needs a scene without a membrane charge state (flow, or a field "
+                         "with periodic=True / quasi-static charging); the charging clock would be rescaled")
+    obs = list(observations)
+    if len(obs) < 1 or not all(isinstance(o, Observation) for o in obs):
+        raise ValueError("observations: a non-empty list of inverse.observe.Observation (one per frame)")
+    if times_s is None:
+        times_s = [o.time_s for o in obs]
+        if any(t is None for t in times_s):
+            raise ValueError("times_s: not given and some frames have no time (give a time column, or times_s)")
+    t = np.asarray(times_s, dtype=float)
+    if t.shape != (len(obs),):
+        raise ValueError(f"times_s: one time per frame ({len(obs)}), got shape {t.shape}")
+    if not np.all(np.isfinite(t)) or np.any(t <= 0) or np.any(np.diff(t) <= 0):
+        raise ValueError(f"times_s: must be finite, > 0 s (since the onset) and strictly increasing, got {t.tolist()}")
+    if not (np.isfinite(forcing_rate) and forcing_rate > 0):
+        raise ValueError(f"forcing_rate: must be finite and > 0 (1/s; valid range (0, inf)), got {forcing_rate!r}")
+    return obs, t
+
+
+def transient_states(scene: _SceneBase, theta, strain, rtol: float = 1e-7, atol: float = 1e-9,
+                     max_steps: int = 20000):
+    """The meridians at the forcing's times `strain` ($T_k=s\\,t_k$) from the rest shape, and
+    whether the solve reached the last frame without a failure event. Differentiable in
+    `theta` by forward mode."""
+    model = scene.model(theta)
+    model = eqx.tree_at(lambda m: m.kinematic_factor, model, model.kinematic_factor / theta[0])
+    traj = simulate(model, strain[-1], strain, solver=scene.solver, rtol=rtol, atol=atol, max_steps=max_steps,
+                    steady_tol=None, adjoint=diffrax.ForwardMode())
+    k = strain.shape[0]
+    r, y = traj.states.r[:k], traj.states.y[:k]
+    ok = (traj.result == diffrax.RESULTS.successful) & ~jnp.any(traj.event_mask)
+    ok = ok & jnp.all(jnp.isfinite(r)) & jnp.all(jnp.isfinite(y))
+    return r, y, ok
+
+
+def series_residuals(scene: _SceneBase, frames: Frames, theta, **solver):
+    """(residuals of all frames, flattened (K m), the simulated meridians, ok)."""
+    r, y, ok = transient_states(scene, theta, frames.strain, **solver)
+    rest_r, rest_y = jnp.asarray(scene.rest_r), jnp.asarray(scene.rest_y)
+    r = jnp.where(ok, r, rest_r)
+    y = jnp.where(ok, y, rest_y)
+    rho = jax.vmap(_misfit.observation_residuals)(r, y, frames.points).reshape(-1)
+    rho = jnp.where(ok & jnp.all(jnp.isfinite(rho)), rho, FAILED_RESIDUAL)
+    return rho, (r, y, ok)
+
+
+@functools.lru_cache(maxsize=None)
+def _series_runner(idx: tuple[int, ...], max_steps: int, rtol: float, atol: float, solver_rtol: float):
+    """The compiled LM solve of a time series (one per set of free parameters and tolerances; jit
+    then caches per scene structure, frame count and padded frame size)."""
+
+    def fn(p, args):
+        sc, fixed_theta, fr = args
+        rho, (r, y, ok) = series_residuals(sc, fr, fixed_theta.at[jnp.asarray(idx)].set(jnp.exp(p)),
+                                           rtol=solver_rtol, atol=solver_rtol * 1e-2)
+        return rho, (ok, r[-1], y[-1])
+
+    return lm_runner(fn, rtol, atol, max_steps)
+
+
+def fit_series(observations: Sequence[Observation], scene: _SceneBase, forcing_rate: float, *, times_s=None,
+               starts: list[dict] | None = None, free: tuple[str, ...] | None = None, viscosity: float | None = None,
+               max_steps: int = 40, rtol: float = 1e-4, atol: float = 1e-4, solver_rtol: float = 1e-7,
+               scale_by_residuals: bool = False, correlated_noise: bool = False, restarts: int = 2) -> FitResult:
+    """Levenberg–Marquardt fit of the transient of `scene` to the frames `observations`.
+
+    - `forcing_rate` s (1/s): the strain rate e (extensional flow) or eps_e eps0 E0^2 / mu (field).
+    - `times_s`: time of each frame since the onset (default: the frames' `time_s`).
+    - `starts`, `free`, `scale_by_residuals`, `correlated_noise`, `restarts`: as in `inverse.fit.fit`
+      (default start: the small-deformation estimate from the last frame, at C = 1).
+    - `viscosity` (Pa s): gives E_s = mu s a / Ca and G.
+    The result's `n_steps` counts LM steps; its shape fields hold the last frame's fit."""
+    obs, t = _check(observations, times_s, forcing_rate, scene)
+    names = scene.names
+    free = tuple(names) if free is None else tuple(free)
+    for k in free:
+        if k not in names:
+            raise ValueError(f"free: unknown parameter {k!r}; this scene has {names}")
+    if not free:
+        raise ValueError("free: nothing to fit")
+    starts = checked_starts(names, free, starts or [{}], small_deformation_start(obs[-1], scene))
+    frames = Frames.of(obs, t, forcing_rate)
+    idx = jnp.asarray([names.index(k) for k in free])
+    keep = np.concatenate([np.arange(c) + i * int(frames.points.r.shape[1]) for i, c in enumerate(frames.counts)])
+
+    run = _series_runner(tuple(names.index(k) for k in free), int(max_steps), float(rtol), float(atol),
+                         float(solver_rtol))
+
+    t0 = time.perf_counter()
+    best, tried = None, []
+    for s in starts:
+        fixed_theta = jnp.asarray([float(s[k]) for k in names])
+        p0 = jnp.log(jnp.asarray([float(s[k]) for k in free]))
+        p, nsteps = p0, 0
+        for attempt in range(restarts + 1):  # a fresh trust region while short of the minimum, as in `fit`
+            p, result, k_steps, rho, (ok, r_last, y_last), jac = jax.block_until_ready(
+                run(p, (scene, fixed_theta, frames)))
+            rho, jac = np.asarray(rho)[keep], np.asarray(jac)[keep]
+            nsteps += int(k_steps)
+            if not bool(ok) or _gauss_newton_step_in_se(jac, rho) < GN_STEP_LIMIT:
+                break
+        chi2 = float(np.sum(rho**2)) if bool(ok) else math.inf
+        tried.append({"start": {k: float(v) for k, v in s.items()}, "chi2": chi2, "steps": int(nsteps),
+                      "message": _result_message(result), "ok": bool(ok)})
+        if best is None or chi2 < best[0]:
+            best = (chi2, s, fixed_theta, p, result, nsteps, rho, ok, jac, r_last, y_last)
+    wall = time.perf_counter() - t0
+    chi2, s, fixed_theta, p, result, nsteps, rho, ok, jac, r_last, y_last = best
+    theta = np.asarray(fixed_theta.at[idx].set(jnp.exp(p)))
+    values = {k: float(theta[i]) for i, k in enumerate(names)}
+    red, cov, rel, corr, fcorr, warn, success, gn, msg = _uncertainty(
+        chi2, rho, jac, ok, result, free, names, obs[-1].sigma_edge_um, scale_by_residuals, correlated_noise, restarts,
+        what="transient up to the last frame")
+    for w in warn:
+        warnings.warn(w, stacklevel=2)
+    # a: the frames' mean equivalent radius (each frame is scaled by its own)
+    a_um = float(np.mean([o.radius_um for o in obs]))
+    phys = _physical(values, rel, free, names, a_um, viscosity, forcing_rate, cov) if bool(ok) else {}
+    m = int(rho.size)
+    sig_um = float(np.mean([o.sigma * o.radius_um for o in obs]))
+    return FitResult(names=tuple(names), values=values, rel_stderr=rel, correlation=corr, free=free, chi2=chi2,
+                     n_points=m, reduced_chi2=red, rms_distance_um=float(np.sqrt(chi2 / m) * sig_um) if bool(ok)
+                     else math.nan, success=success, message=msg, n_steps=int(nsteps),
+                     wall_s=wall, n_nodes=scene.n, method="forward (transient)",
+                     start={kk: float(v) for kk, v in s.items()}, physical=phys, warnings=warn, starts_tried=tried,
+                     residual_correlation_factor=fcorr, gauss_newton_step_in_se=gn,
+                     **_fitted_shape(r_last, y_last, obs[-1], bool(ok)))
