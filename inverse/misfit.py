@@ -125,10 +125,11 @@ class ObservedPoints(eqx.Module):
     sigma: Float[Array, ""]
 
     @classmethod
-    def of(cls, obs, pad: bool = False) -> "ObservedPoints":
+    def of(cls, obs, pad: bool = False, size: int | None = None) -> "ObservedPoints":
+        """`pad`: to `padded_size` points, or to `size` (at least the point count) if given."""
         r, y, w = (np.asarray(v, dtype=np.float64) for v in (obs.r, obs.y, obs.weights))
         if pad:
-            extra = padded_size(r.size) - r.size
+            extra = (padded_size(r.size) if size is None else max(int(size), r.size)) - r.size
             r, y = (np.concatenate([v, np.full(extra, v[-1])]) for v in (r, y))
             w = np.concatenate([w, np.zeros(extra)])
         return cls(jnp.asarray(r), jnp.asarray(y), jnp.asarray(w), jnp.asarray(obs.sigma))

@@ -54,17 +54,10 @@ class Frames(eqx.Module):
 
     @classmethod
     def of(cls, observations: Sequence[Observation], times_s, forcing_rate: float) -> "Frames":
-        pts = [_misfit.ObservedPoints.of(o, pad=False) for o in observations]
-        m = _misfit.padded_size(max(int(p.r.size) for p in pts))
-        counts = tuple(int(p.r.size) for p in pts)
-
-        def pad(p):
-            extra = m - int(p.r.size)
-            return _misfit.ObservedPoints(
-                jnp.concatenate([p.r, jnp.full(extra, p.r[-1])]), jnp.concatenate([p.y, jnp.full(extra, p.y[-1])]),
-                jnp.concatenate([p.weights, jnp.zeros(extra)]), p.sigma)
-
-        stacked = jax.tree.map(lambda *a: jnp.stack(a), *[pad(p) for p in pts])
+        counts = tuple(o.n_points for o in observations)
+        m = _misfit.padded_size(max(counts))
+        pts = [_misfit.ObservedPoints.of(o, pad=True, size=m) for o in observations]
+        stacked = jax.tree.map(lambda *a: jnp.stack(a), *pts)
         return cls(points=stacked, strain=jnp.asarray(forcing_rate * np.asarray(times_s, float)), counts=counts)
 
 
