@@ -711,17 +711,24 @@ def _lm_runner(method: str, idx: tuple[int, ...], max_steps: int, rtol: float, a
                      _follow_steady if continuation else None)
 
 
-def checked_starts(names, free, starts: list[dict], base: dict) -> list[dict]:
-    """The starts completed by `base` (the small-deformation start), checked: known names, and
-    positive values for the fitted (log-parametrised) ones."""
-    starts = [{**base, **s} for s in starts]
+def checked_starts(names, free, starts: list[dict] | None, base: dict) -> tuple[tuple[str, ...], list[dict]]:
+    """The free names (default: all) and the starts completed by `base` (the small-deformation
+    start), checked: known names, something to fit, and positive values for the fitted
+    (log-parametrised) ones."""
+    free = tuple(names) if free is None else tuple(free)
+    for k in free:
+        if k not in names:
+            raise ValueError(f"free: unknown parameter {k!r}; this scene has {names}")
+    if not free:
+        raise ValueError("free: nothing to fit")
+    starts = [{**base, **s} for s in (starts or [{}])]
     for s in starts:
         for k, v in s.items():
             if k not in names:
                 raise ValueError(f"starts: unknown parameter {k!r}")
             if k in free and not (np.isfinite(v) and v > 0):
                 raise ValueError(f"starts: {k} must be positive (fitted in logarithm), got {v!r}")
-    return starts
+    return free, starts
 
 
 def fit(obs: Observation, scene: _SceneBase, *, starts: list[dict] | None = None, free: tuple[str, ...] | None = None,
@@ -751,13 +758,7 @@ def fit(obs: Observation, scene: _SceneBase, *, starts: list[dict] | None = None
       The warm state follows LM's accepted iterate, step by step (`lm_runner(follow=...)`).
       The estimate's steady state is checked for stability (`steady_growth_rate`)."""
     names = scene.names
-    free = tuple(names) if free is None else tuple(free)
-    for k in free:
-        if k not in names:
-            raise ValueError(f"free: unknown parameter {k!r}; this scene has {names}")
-    if not free:
-        raise ValueError("free: nothing to fit")
-    starts = checked_starts(names, free, starts or [{}], small_deformation_start(obs, scene))
+    free, starts = checked_starts(names, free, starts, small_deformation_start(obs, scene))
     idx = tuple(names.index(k) for k in free)
     data = _misfit.ObservedPoints.of(obs, pad=True)
     m_obs = int(np.asarray(obs.r).size)

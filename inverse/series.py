@@ -139,13 +139,7 @@ def fit_series(observations: Sequence[Observation], scene: _SceneBase, forcing_r
     The result's `n_steps` counts LM steps; its shape fields hold the last frame's fit."""
     obs, t = _check(observations, times_s, forcing_rate, scene)
     names = scene.names
-    free = tuple(names) if free is None else tuple(free)
-    for k in free:
-        if k not in names:
-            raise ValueError(f"free: unknown parameter {k!r}; this scene has {names}")
-    if not free:
-        raise ValueError("free: nothing to fit")
-    starts = checked_starts(names, free, starts or [{}], small_deformation_start(obs[-1], scene))
+    free, starts = checked_starts(names, free, starts, small_deformation_start(obs[-1], scene))
     frames = Frames.of(obs, t, forcing_rate)
     idx = jnp.asarray([names.index(k) for k in free])
     keep = np.concatenate([np.arange(c) + i * int(frames.points.r.shape[1]) for i, c in enumerate(frames.counts)])

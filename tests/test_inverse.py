@@ -297,6 +297,20 @@ def test_forward_and_reverse_mode_through_the_trajectory_match_central_differenc
 # recovery
 
 
+@pytest.mark.parametrize("kw, match", [
+    (dict(free=("E_s",)), r"free: unknown parameter 'E_s'; this scene has \('Ca_f', 'C'\)"),
+    (dict(free=()), "free: nothing to fit"),
+    (dict(starts=[{"Ca_f": -0.01}]), "starts: Ca_f must be positive"),
+    (dict(starts=[{"E_s": 1.0}]), "starts: unknown parameter 'E_s'"),
+])
+def test_bad_fit_parameters_are_refused_before_any_compile(kw, match):
+    x, y = O.synthetic_contour(*_p2_meridian(16, 0.1), 80)
+    obs = O.meridian_from_contour(O.contour_from_arrays(x, y, "um"), 0.02, axis=0.0)
+    scene = F.ExtensionalFlowScene.create("sphere", 12)
+    with pytest.raises(ValueError, match=match):
+        F.fit(obs, scene, **kw)
+
+
 def test_warm_start_is_refused_for_the_trajectory_methods_before_any_compile():
     scene = F.ExtensionalFlowScene.create("sphere", 12)
     warm = F.WarmStart(state=scene.base_model.initial_state(), valid=jnp.asarray(True))
