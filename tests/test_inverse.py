@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import capjax
+from conftest import central_gradient
 from inverse import fit as F
 from inverse import misfit as M
 from inverse import observe as O
@@ -543,9 +544,5 @@ def test_gradient_of_a_shape_loss_in_a_field_matches_central_differences(field):
         return jnp.sum(F.shape_residuals(sc, d, jnp.exp(q))[0] ** 2)
 
     g = np.asarray(eqx.filter_jit(lambda p, sc, d: jax.jacfwd(loss)(p, sc, d))(p, scene, obs))
-    f = eqx.filter_jit(loss)
-    h = 1e-4
-    for k in range(2):
-        e = jnp.zeros(2).at[k].set(h)
-        fd = (float(f(p + e, scene, obs)) - float(f(p - e, scene, obs))) / (2 * h)
-        assert abs(g[k] - fd) < 1e-4 * np.abs(g).max(), (field, k, g[k], fd)
+    fd = central_gradient(eqx.filter_jit(loss), p, scene, obs, h=1e-4)
+    assert np.abs(g - fd).max() < 1e-4 * np.abs(g).max(), (field, g, fd)

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import capjax
+from conftest import central_gradient
 from capjax.electrostatics.applied import ElectricField
 from capjax.electrostatics.charging import MembraneElectrics
 from inverse import fit as F
@@ -92,12 +93,8 @@ def test_gradient_of_the_time_series_loss_matches_central_differences(field):
 
     p = jnp.log(jnp.asarray([ca, 1.0]))
     g = np.asarray(eqx.filter_jit(lambda p, sc, fr: jax.jacfwd(loss)(p, sc, fr))(p, scene, fr))
-    f = eqx.filter_jit(loss)
-    h = 1e-4
-    for k in range(2):
-        e = jnp.zeros(2).at[k].set(h)
-        fd = (float(f(p + e, scene, fr)) - float(f(p - e, scene, fr))) / (2 * h)
-        assert abs(g[k] - fd) < 1e-4 * np.abs(g).max(), (field, k, g, fd)
+    fd = central_gradient(eqx.filter_jit(loss), p, scene, fr, h=1e-4)
+    assert np.abs(g - fd).max() < 1e-4 * np.abs(g).max(), (field, g, fd)
 
 
 @pytest.mark.slow
