@@ -9,7 +9,7 @@
 
 (`--resume` continues an interrupted run; N = 32 comes from `paper_extensional.py --only
 discocyte_c10 --n 32`, cached in benchmarks/results/paper_extensional_N32_discocyte_c10.json.)
-Writes docs/discocyte_c10.md: per run the status, the time reached, D, the most negative area
+Writes benchmarks/reports/discocyte_c10.md: per run the status, the time reached, D, the most negative area
 change and mean tension (the membrane is compressed), the polar dimple and the largest
 spectral tail before the end (the a-posteriori resolution estimate).
 """
@@ -68,13 +68,26 @@ def rows() -> list[dict]:
     if cache.exists():
         for key, v in json.loads(cache.read_text()).items():
             s = v["series"]
-            out.append({"n": 32, "Ca_f": float(key.split("Ca_f=")[1]), "name": key, "status": v["status"],
-                        "t_final": v["t_final"], "D": v["deformation"],
-                        "dA_min": float(np.min(s["area_change_percent"][:-1] or [np.nan])),
-                        "dA_final": v["area_change_percent"], "tension_min": np.nan,
-                        "dimple": v["concavity"], "tail_max": np.nan, "steps": v["steps"], "wall_s": v["wall_s"],
-                        "t_open": v.get("t_open") or np.nan, "conserve_volume": False,
-                        "volume_drift": v["volume_drift"]})
+            out.append(
+                {
+                    "n": 32,
+                    "Ca_f": float(key.split("Ca_f=")[1]),
+                    "name": key,
+                    "status": v["status"],
+                    "t_final": v["t_final"],
+                    "D": v["deformation"],
+                    "dA_min": float(np.min(s["area_change_percent"][:-1] or [np.nan])),
+                    "dA_final": v["area_change_percent"],
+                    "tension_min": np.nan,
+                    "dimple": v["concavity"],
+                    "tail_max": np.nan,
+                    "steps": v["steps"],
+                    "wall_s": v["wall_s"],
+                    "t_open": v.get("t_open") or np.nan,
+                    "conserve_volume": False,
+                    "volume_drift": v["volume_drift"],
+                }
+            )
     # the NetCDF files (not in git: too large) when present, else the summary written from them
     runs = {f"{p.parent.name}/{p.stem}": from_netcdf(p) for p in sorted(RESULTS.glob("c10_N*/*.nc"))}
     summary = RESULTS / "discocyte_c10.json"
@@ -105,16 +118,19 @@ def main():
         ok = r["status"] in ("steady_state", "end_time") and np.isfinite(r["t_open"])
         t_open = f"{r['t_open']:.0f}" if ok else "-"  # a failed run's last state is the snap, not an opening
         n = f"{r['n']}" + (" (conserve_volume)" if r["conserve_volume"] else "")
-        lines.append(f"| {r['Ca_f']:g} | {n} | {r['status']} | {r['t_final']:.1f} | {t_open} | {r['D']:+.3f} | "
-                     f"{r['dA_min']:+.2f} | {r['dA_final']:+.2f} | {r['volume_drift']:+.1e} | {r['tension_min']:+.3f} | "
-                     f"{r['dimple']:.3f} | "
-                     f"{r['tail_max']:.1e} | {r['steps']} | {r['wall_s']:.0f} |")
+        lines.append(
+            f"| {r['Ca_f']:g} | {n} | {r['status']} | {r['t_final']:.1f} | {t_open} | {r['D']:+.3f} | "
+            f"{r['dA_min']:+.2f} | {r['dA_final']:+.2f} | {r['volume_drift']:+.1e} | {r['tension_min']:+.3f} | "
+            f"{r['dimple']:.3f} | "
+            f"{r['tail_max']:.1e} | {r['steps']} | {r['wall_s']:.0f} |"
+        )
     lines += [
         "",
         "**What happens.** In extensional flow along its axis the discocyte's volume (reduced volume 0.644) is "
         "pushed toward a more compact shape, so its area *decreases*: the membrane is compressed (negative "
         "mean tension, column 'min mean tension'). At C = 1 the area gives (-11 % to -22 %, "
-        "docs/paper_extensional.md) at small tensions; at C = 10 the area modulus is ten times stiffer, the "
+        "benchmarks/reports/paper_extensional.md) at small tensions; at C = 10 the area modulus is ten times "
+        "stiffer, the "
         "area change stays at a few percent and the compressive tension is large. A compressed membrane with "
         "the weak bending rigidity kappa_b = 1e-3 buckles at wavelengths longer than 2 pi sqrt(kappa_b / |T|) "
         "(bending holds the shorter ones; at |T| = 0.4 the cut-off is 0.3 a and the fastest mode, sqrt 3 "
@@ -143,7 +159,7 @@ def main():
         "same plateau (D = 0.212 at t = 200) while its volume leaks (+1.2 % by t = 400); the inflated "
         "capsule then slides to a second, biconcave state (D = 0.2505, dimple 0.39, steady at t = 527, "
         "+1.6 % volume): an artefact of the leak, not a physical path. At this resolution (tail 5e-4) "
-        "the correction only removes the leak, which is why it is used here (README, 'Numerical method').",
+        "the correction only removes the leak, which is why it is used here (docs/method/numerical_method.md).",
         "- Ca_f = 0.045 (corrected) opens: the dimple closes at t of about 180 and the capsule becomes a "
         "prolate spheroid with the bulge at the equator that the paper describes for its Ca_f = 0.04 "
         "(fig:c10 d-f: no cylindrical stage).",
@@ -154,7 +170,7 @@ def main():
         "",
         "capjax's threshold at C = 10 therefore lies in (0.040, 0.045]; the paper's Ca_f = 0.04 opens, so "
         "its threshold is at or below 0.04. The two agree to about 10 %, capjax's a little higher. At C = 1 "
-        "(docs/paper_extensional.md) capjax's threshold, in (0.0125, 0.015], is about 15 % *below* the "
+        "(benchmarks/reports/paper_extensional.md) capjax's threshold, in (0.0125, 0.015], is about 15 % *below* the "
         "paper's (0.015, 0.017]; near a threshold the motion is slow (the 0.045 run needs t of about 180 to "
         "open, 0.05 about 110) and depends on how long a run is carried and how it is stopped, so a "
         "difference of this size in either direction is what we expect from a code we cannot compare "
@@ -167,7 +183,7 @@ def main():
         "named the failure, which is why the correction is off by default.",
         "",
     ]
-    (ROOT / "docs" / "discocyte_c10.md").write_text("\n".join(lines))
+    (ROOT / "benchmarks" / "reports" / "discocyte_c10.md").write_text("\n".join(lines))
     print("\n".join(lines))
 
 

@@ -8,7 +8,7 @@ to the same end time T (default 40, on the plateau of D(t): see below) with the 
 stop switched off (`steady_tol=None`), so all solvers are compared on the same quantity and no
 solver profits from a looser stopping test. The error of a run is its distance from a
 reference run at the same N (Tsit5, rtol = 1e-12): it is the time-integration error alone (the
-spatial error of N = 24 is listed separately in the doc, from `docs/convergence_discocyte.md`).
+spatial error of N = 24 is listed separately in the doc, from `benchmarks/reports/convergence_discocyte.md`).
 
 Measured quantities per run: D(T) and its relative error; the shape error at T (max node
 distance); the largest D error over the saved trajectory (every 1 time unit, the transient
@@ -22,13 +22,12 @@ Euler's linear stability limit is computed from the eigenvalues of the Jacobian 
 field along the reference trajectory (dt < min over eigenvalues of -2 Re(l) / |l|^2).
 
 Results are cached in `benchmarks/results/error_vs_cost_N{n}.json` (a run is skipped when its
-key is there); writes `docs/error_vs_cost.md` and `docs/figures/error_vs_cost.png`.
+key is there); writes `benchmarks/reports/error_vs_cost.md` and `benchmarks/figures/error_vs_cost.png`.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import os
@@ -41,10 +40,11 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.flatten_util import ravel_pytree
 
 import capjax
-from jax.flatten_util import ravel_pytree
-from capjax.integrate.solve import STAGES, simulate
+from capjax.integrate import SolveOptions, simulate, solver_from_name
+from capjax.integrate.options import stages
 from capjax.scene import Scene
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,20 +52,24 @@ REF = ("tsit5", 1e-12)
 
 TSIT5_RTOLS = [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9]
 KVAERNO5_RTOLS = [1e-4]
-EULER_DTS = {"discocyte": [0.2, 0.15, 0.13, 0.125, 0.12, 0.1, 0.05, 0.02, 0.01, 0.005, 0.002],
-             "dc": [0.3, 0.2, 0.15, 0.13, 0.1, 0.05, 0.02, 0.01]}
+EULER_DTS = {
+    "discocyte": [0.2, 0.15, 0.13, 0.125, 0.12, 0.1, 0.05, 0.02, 0.01, 0.005, 0.002],
+    "dc": [0.3, 0.2, 0.15, 0.13, 0.1, 0.05, 0.02, 0.01],
+}
 
 
 SCENES = {"discocyte": "discocyte_extensional", "dc": "dc_sigma10_Ca0.5"}
-TITLES = {"discocyte": "the main job (discocyte, Skalak C = 1, kappa_b = 1e-3, Ca_f = 0.1, lambda = 1)",
-          "dc": "the DC scene `examples/dc_sigma10_Ca0.5.toml` (discocyte, Skalak C = 1, kappa_b = 1e-3, no flow, "
-                "sigma_r = 10, Ca_e = 0.5, C_m = 50, G_m = 0, full charging with charge relaxation, k_f = 1; "
-                "time in t_e; the state holds the membrane charge)"}
+TITLES = {
+    "discocyte": "the main job (discocyte, Skalak C = 1, kappa_b = 1e-3, Ca_f = 0.1, lambda = 1)",
+    "dc": "the DC scene `examples/dc_sigma10_Ca0.5.toml` (discocyte, Skalak C = 1, kappa_b = 1e-3, no flow, "
+    "sigma_r = 10, Ca_e = 0.5, C_m = 50, G_m = 0, full charging with charge relaxation, k_f = 1; "
+    "time in t_e; the state holds the membrane charge)",
+}
 
 
 def model_for(n, scene="discocyte"):
     sc = Scene.from_toml(ROOT / "examples" / f"{SCENES[scene]}.toml")
-    return dataclasses.replace(sc, n=n).build()
+    return sc.replace(shape={"n": n}).build()
 
 
 def key_of(solver, p):
@@ -74,7 +78,7 @@ def key_of(solver, p):
 
 def evaluations(solver, stats):
     steps = int(stats["num_steps"])
-    return STAGES[solver] * steps + (solver == "tsit5")  # Tsit5's first step adds one evaluation
+    return stages(solver_from_name(solver)) * steps + (solver == "tsit5")  # Tsit5's first step adds one evaluation
 
 
 def one_eval_ms(model, repeat=30):
@@ -91,10 +95,11 @@ def one_eval_ms(model, repeat=30):
 
 def run(model, solver, p, t_end, save):
     if solver == "euler":
-        kw = dict(solver="euler", dt0=p, max_steps=int(math.ceil(t_end / p)) + 10)
+        kw = dict(dt0=p, max_steps=int(math.ceil(t_end / p)) + 10)
     else:
-        kw = dict(solver=solver, rtol=p, atol=1e-2 * p, max_steps=200000 if solver == "tsit5" else 1000, dt0=1e-3)
-    fn = eqx.filter_jit(lambda m: simulate(m, t_end, save, steady_tol=None, **kw))
+        kw = dict(rtol=p, atol=1e-2 * p, max_steps=200000 if solver == "tsit5" else 1000, dt0=1e-3)
+    options = SolveOptions(solver=solver_from_name(solver), steady_tol=None, **kw)
+    fn = eqx.filter_jit(lambda m: simulate(m, t_end, save, options=options))
     t0 = time.perf_counter()
     fn = fn.lower(model).compile()
     compile_s = time.perf_counter() - t0
@@ -106,9 +111,18 @@ def run(model, solver, p, t_end, save):
     D = [float(capjax.deformation(jnp.asarray(a), jnp.asarray(b))) for a, b in zip(rs, ys)]
     stats = {"num_steps": int(tr.num_steps)}
     return {
-        "solver": solver, "param": p, "status": tr.status(), "t_final": float(tr.t_final),
-        "steps": stats["num_steps"], "evaluations": evaluations(solver, stats), "wall_s": wall, "compile_s": compile_s,
-        "ts": np.asarray(tr.ts)[:k].tolist(), "D": D, "r_final": rs[-1].tolist(), "y_final": ys[-1].tolist(),
+        "solver": solver,
+        "param": p,
+        "status": tr.status(),
+        "t_final": float(tr.t_final),
+        "steps": stats["num_steps"],
+        "evaluations": evaluations(solver, stats),
+        "wall_s": wall,
+        "compile_s": compile_s,
+        "ts": np.asarray(tr.ts)[:k].tolist(),
+        "D": D,
+        "r_final": rs[-1].tolist(),
+        "y_final": ys[-1].tolist(),
         "finite": bool(np.all(np.isfinite(rs)) and np.all(np.isfinite(ys))),
     }
 
@@ -119,6 +133,7 @@ def euler_limit(model, ref, times=(0.0, 5.0, 10.0, 20.0, 40.0)):
 
     def g(x):
         return ravel_pytree(model.vector_field(0.0, unravel(x)))[0]
+
     jac = jax.jit(jax.jacfwd(g))
     out = []
     ts = np.asarray(ref["ts"])
@@ -131,8 +146,14 @@ def euler_limit(model, ref, times=(0.0, 5.0, 10.0, 20.0, 40.0)):
             t = float(ts[i])
         ev = np.linalg.eigvals(np.asarray(jac(x)))
         neg = ev[ev.real < -1e-6]
-        out.append({"t": t, "max_abs_eig": float(np.abs(ev).max()), "max_real": float(ev.real.max()),
-                    "euler_dt_max": float(np.min(-2 * neg.real / np.abs(neg) ** 2))})
+        out.append(
+            {
+                "t": t,
+                "max_abs_eig": float(np.abs(ev).max()),
+                "max_real": float(ev.real.max()),
+                "euler_dt_max": float(np.min(-2 * neg.real / np.abs(neg) ** 2)),
+            }
+        )
     return out
 
 
@@ -157,14 +178,25 @@ def main(argv=None):
 
     if not args.write_only:
         cache.setdefault("meta", {}).setdefault("load_start", os.getloadavg())
-        cache["meta"].update({"n": args.n, "t_end": args.t_end, "machine": f"{platform.machine()} {platform.processor()}",
-                              "cpus": os.cpu_count(), "jax": jax.__version__, "date": datetime.now().isoformat(timespec="minutes")})
+        cache["meta"].update(
+            {
+                "n": args.n,
+                "t_end": args.t_end,
+                "machine": f"{platform.machine()} {platform.processor()}",
+                "cpus": os.cpu_count(),
+                "jax": jax.__version__,
+                "date": datetime.now().isoformat(timespec="minutes"),
+            }
+        )
         if "eval_ms" not in cache["meta"]:
             cache["meta"]["eval_ms"] = one_eval_ms(model)
             store()
-        plan = [REF] + [("tsit5", r) for r in TSIT5_RTOLS] * ("tsit5" in args.only) \
-            + [("euler", d) for d in EULER_DTS[args.scene]] * ("euler" in args.only) \
+        plan = (
+            [REF]
+            + [("tsit5", r) for r in TSIT5_RTOLS] * ("tsit5" in args.only)
+            + [("euler", d) for d in EULER_DTS[args.scene]] * ("euler" in args.only)
             + [("kvaerno5", r) for r in KVAERNO5_RTOLS] * ("kvaerno5" in args.only)
+        )
         for solver, prm in plan:
             key = key_of(solver, prm)
             if key in cache:
@@ -173,17 +205,24 @@ def main(argv=None):
             res["load"] = os.getloadavg()[0]
             cache[key] = res
             store()
-            print(f"{key:22s} {res['status']:10s} t={res['t_final']:6.2f} steps={res['steps']:6d} "
-                  f"evals={res['evaluations']:7d} wall={res['wall_s']:7.2f}s compile={res['compile_s']:5.1f}s "
-                  f"D(T)={res['D'][-1] if res['D'] else float('nan'):.10f} load={res['load']:.1f}", flush=True)
+            print(
+                f"{key:22s} {res['status']:10s} t={res['t_final']:6.2f} steps={res['steps']:6d} "
+                f"evals={res['evaluations']:7d} wall={res['wall_s']:7.2f}s compile={res['compile_s']:5.1f}s "
+                f"D(T)={res['D'][-1] if res['D'] else float('nan'):.10f} load={res['load']:.1f}",
+                flush=True,
+            )
         if "euler_limit" not in cache["meta"]:
             # reference states along the trajectory, for the Jacobian's eigenvalues
-            fn = eqx.filter_jit(lambda m: simulate(m, args.t_end, save, rtol=1e-8, atol=1e-10, steady_tol=None))
+            fn = eqx.filter_jit(
+                lambda m: simulate(m, args.t_end, save, options=SolveOptions(rtol=1e-8, atol=1e-10, steady_tol=None))
+            )
             tr = fn(model)
             k = int(np.sum(np.isfinite(np.asarray(tr.ts))))
-            flat = [ravel_pytree(jax.tree.map(lambda a: a[i], tr.states))[0] for i in range(k)]
+            flat = [ravel_pytree(jax.tree.map(lambda a, i=i: a[i], tr.states))[0] for i in range(k)]
             ref = {"ts": np.asarray(tr.ts)[:k], "states": flat}
-            cache["meta"]["euler_limit"] = euler_limit(model, ref, tuple(args.t_end * f for f in (0, 0.125, 0.25, 0.5, 1.0)))
+            cache["meta"]["euler_limit"] = euler_limit(
+                model, ref, tuple(args.t_end * f for f in (0, 0.125, 0.25, 0.5, 1.0))
+            )
             store()
         cache["meta"]["load_end"] = os.getloadavg()
         store()
@@ -210,8 +249,18 @@ def table_rows(cache):
         ok = ok and not unstable
         if not ok and not (r["finite"] and r["status"] == "end_time"):
             e_d = e_traj = e_shape = float("nan")
-        rows.append(dict(key=key, r=r, ok=bool(ok), unstable=bool(unstable), e_d=e_d, e_traj=e_traj, e_shape=e_shape,
-                         equiv=r["wall_s"] / (1e-3 * cache["meta"]["eval_ms"])))
+        rows.append(
+            dict(
+                key=key,
+                r=r,
+                ok=bool(ok),
+                unstable=bool(unstable),
+                e_d=e_d,
+                e_traj=e_traj,
+                e_shape=e_shape,
+                equiv=r["wall_s"] / (1e-3 * cache["meta"]["eval_ms"]),
+            )
+        )
     order = {"tsit5": 0, "kvaerno5": 1, "euler": 2}
     rows.sort(key=lambda x: (order[x["r"]["solver"]], -x["r"]["param"]))
     return rows
@@ -236,8 +285,14 @@ def euler_fit(rows, t_end):
 def interpolated(rows, solver, target, what="evaluations"):
     """Cost at error `target` by log-log interpolation between the two runs bracketing it
     (for a solver whose error falls monotonically with cost: Euler); None if not bracketed."""
-    pts = sorted([(x["r"][what] if what != "equiv" else x["equiv"], x["e_d"]) for x in rows
-                  if x["r"]["solver"] == solver and x["ok"] and x["e_d"] > 0], key=lambda t: t[0])
+    pts = sorted(
+        [
+            (x["r"][what] if what != "equiv" else x["equiv"], x["e_d"])
+            for x in rows
+            if x["r"]["solver"] == solver and x["ok"] and x["e_d"] > 0
+        ],
+        key=lambda t: t[0],
+    )
     for (c0, e0), (c1, e1) in zip(pts[:-1], pts[1:]):
         if (e0 - target) * (e1 - target) <= 0 and e0 != e1:
             s = (math.log(target) - math.log(e0)) / (math.log(e1) - math.log(e0))
@@ -253,23 +308,30 @@ def reading_from_numbers(rows, meta, fit, ratio_1e4) -> list[str]:
     tsr = [x for x in rows if x["r"]["solver"] == "tsit5" and x["ok"] and x["r"]["param"] >= 1e-7]
     t_end = meta["t_end"]
     out = [
-        f"- Tsit5 is **stability-bound**: {min(x['r']['steps'] for x in tsr)}-{max(x['r']['steps'] for x in tsr)} steps "
+        "- Tsit5 is **stability-bound**: "
+        f"{min(x['r']['steps'] for x in tsr)}-{max(x['r']['steps'] for x in tsr)} steps "
         f"to T = {t_end:g} from rtol = 1e-3 to 1e-7, close to T |l|max / 3.3 = {t_end * lam / 3.3:.0f} "
         f"(|l|max = {lam:.1f}); at rtol = 1e-3 its error in D(T) is already "
         f"{min(x['e_d'] for x in tsr if x['r']['param'] == 1e-3):.1e}.",
     ]
     if fit is not None:
         dt4 = 1e-4 / fit[0]
-        out.append(f"- Euler is **accuracy-bound**: first order (e = {fit[0]:.3g} dt), so 1e-4 needs dt = {dt4:.3g}, "
-                   f"{dt_max / dt4:.0f} times below its stability limit dt_max = {dt_max:.3g}.")
+        out.append(
+            f"- Euler is **accuracy-bound**: first order (e = {fit[0]:.3g} dt), so 1e-4 needs dt = {dt4:.3g}, "
+            f"{dt_max / dt4:.0f} times below its stability limit dt_max = {dt_max:.3g}."
+        )
     try:
         r = float(ratio_1e4)
-        out.append(f"- At 1e-4 Euler needs {r:.1f} times Tsit5's evaluations (goal >= 20); the ratio grows as "
-                   f"1/target, so 20 is reached near a target of {1e-4 * r / 20:.0e}.")
+        out.append(
+            f"- At 1e-4 Euler needs {r:.1f} times Tsit5's evaluations (goal >= 20); the ratio grows as "
+            f"1/target, so 20 is reached near a target of {1e-4 * r / 20:.0e}."
+        )
     except (TypeError, ValueError):
         pass
-    out.append("- Wall times: the cores were shared with up to five other jobs during these runs (per-run load "
-               "in the table), so the evaluation counts, not the wall times, are the comparison.")
+    out.append(
+        "- Wall times: the cores were shared with up to five other jobs during these runs (per-run load "
+        "in the table), so the evaluation counts, not the wall times, are the comparison."
+    )
     return out
 
 
@@ -282,45 +344,57 @@ def write(cache, args):
         "# Time-integration error against cost: Tsit5, Kvaerno5 and the paper's fixed-step Euler",
         "",
         f"`python benchmarks/error_vs_cost.py`, {meta['date']}, {meta['machine']} ({meta['cpus']} cores shared with "
-        f"other jobs; load average {meta['load_start'][0]:.1f} at the start, {meta.get('load_end', [float('nan')])[0]:.1f} at the end, "
+        f"other jobs; load average {meta['load_start'][0]:.1f} at the start, "
+        f"{meta.get('load_end', [float('nan')])[0]:.1f} at the end, "
         "per-run load in the JSON), jax " + meta["jax"] + ", cpu. Wall times are upper bounds (shared cores); "
         "compile time excluded.",
         "",
         f"Scene: {TITLES[args.scene]} at N = {meta['n']}. "
         f"Every run goes to the same end time T = {meta['t_end']:g} with the steady-state stop off. "
         f"Reference: Tsit5 at rtol = 1e-12, {ref['steps']} steps, D(T) = {ref['D'][-1]:.10f}"
-        + (f" (Tsit5 rtol = 1e-9 differs from it by {abs(chk['D'][-1] - ref['D'][-1]) / ref['D'][-1]:.1e})." if chk else ".")
+        + (
+            f" (Tsit5 rtol = 1e-9 differs from it by {abs(chk['D'][-1] - ref['D'][-1]) / ref['D'][-1]:.1e})."
+            if chk
+            else "."
+        )
         + f" One vector-field evaluation: {meta['eval_ms']:.2f} ms (median, this process).",
         "",
     ]
     disco = args.scene == "discocyte"
-    lines += [
-        "## Why a fixed end time, and why T = " + f"{meta['t_end']:g}",
-        "",
-        "At N = 24 the discocyte has no exact steady state: after the plateau (D = 0.5180 at t = 36) D falls slowly and "
-        "linearly, dD/dt = -4.6e-5 (0.5153 at t = 100), the signature of the slow volume leak of the under-resolved rim "
-        "(volume drift 4e-4 over t in [0, 5] at N = 24, `docs/forward_core.md`; the Jacobian's least stable eigenvalue is "
-        "+1e-4). A steady-state stop max|dx/dt| < tol then fires at a time that depends on the solver's noise "
-        "(Tsit5's step-size controller leaves velocity noise of about atol x stiff rate, Euler none), so the stopped D "
-        "would measure the stopping test rather than the integrator. All runs therefore stop at the same T, on the "
-        "plateau, and are compared there against the reference at the same T: the error is the time-integration error "
-        "alone. An explicit one-step method's fixed points are exactly the zeros of the vector field, so for a true steady "
-        "state the Euler error itself would vanish as t -> inf at any stable dt; what Euler loses is accuracy in the "
-        "transient, which the plateau value inherits.",
-        "",
-    ] if disco else [
-        "## Why a fixed end time, and why T = " + f"{meta['t_end']:g}",
-        "",
-        "The shape relaxes slowly after the charging transient (D = 0.393 at t = 40, 0.241 at 100, 0.2261 at 150, "
-        "0.2239 at 200, 0.22366 at 300 in the N = 24 run of `docs/paper_electric.md`), so all runs stop at the same T, "
-        "where D is within 3e-4 of its steady value, with the steady-state stop off, and are compared there against "
-        "the reference at the same T: the error is the time-integration error alone, transient included.",
-        "",
-    ]
+    lines += (
+        [
+            "## Why a fixed end time, and why T = " + f"{meta['t_end']:g}",
+            "",
+            "At N = 24 the discocyte has no exact steady state: after the plateau (D = 0.5180 at t = 36) D falls "
+            "slowly and linearly, dD/dt = -4.6e-5 (0.5153 at t = 100), the signature of the slow volume leak of the "
+            "under-resolved rim (volume drift 4e-4 over t in [0, 5] at N = 24, `docs/method/forward_core.md`; the "
+            "Jacobian's least stable eigenvalue is +1e-4). A steady-state stop max|dx/dt| < tol then fires at a time "
+            "that depends on the solver's noise (Tsit5's step-size controller leaves velocity noise of about atol x "
+            "stiff rate, Euler none), so the stopped D would measure the stopping test rather than the integrator. "
+            "All runs therefore stop at the same T, on the plateau, and are compared there against the reference at "
+            "the same T: the error is the time-integration error alone. An explicit one-step method's fixed points "
+            "are exactly the zeros of the vector field, so for a true steady state the Euler error itself would "
+            "vanish as t -> inf at any stable dt; what Euler loses is accuracy in the transient, which the plateau "
+            "value inherits.",
+            "",
+        ]
+        if disco
+        else [
+            "## Why a fixed end time, and why T = " + f"{meta['t_end']:g}",
+            "",
+            "The shape relaxes slowly after the charging transient (D = 0.393 at t = 40, 0.241 at 100, 0.2261 at 150, "
+            "0.2239 at 200, 0.22366 at 300 in the N = 24 run of `benchmarks/reports/paper_electric.md`), so all runs "
+            "stop at the same T, where D is within 3e-4 of its steady value, with the steady-state stop off, and are "
+            "compared there against the reference at the same T: the error is the time-integration error alone, "
+            "transient included.",
+            "",
+        ]
+    )
     lines += [
         "## Euler's stability limit",
         "",
-        "From the eigenvalues l of the Jacobian of the vector field (dt_max = min -2 Re l / |l|^2 over the stable modes):",
+        "From the eigenvalues l of the Jacobian of the vector field (dt_max = min -2 Re l / |l|^2 over the stable "
+        "modes):",
         "",
         "| t | max abs eigenvalue | max Re | Euler dt_max |",
         "|---|---|---|---|",
@@ -338,31 +412,38 @@ def write(cache, args):
         "poles_merging event at t = 14.4. Runs beyond the linear limit are left out of the cost comparison.",
         "",
         "The stiffest mode is real (bending and elastic relaxation of the highest retained mode; the velocity filter "
-        "removes the top of the spectrum), and it stiffens as the cell opens: dt_max falls from 0.38 at rest to about 0.126 "
-        "on the plateau.",
+        "removes the top of the spectrum), and it stiffens as the cell opens: dt_max falls from 0.38 at rest to about "
+        "0.126 on the plateau.",
         "",
     ] * disco
     lines += [
         "## Runs",
         "",
-        "| solver | rtol / dt | status | steps | evaluations | eval. equivalents (wall / one eval) | wall (s) | compile (s) | load | "
-        "rel. error D(T) | max abs D error over [0, T] | shape error at T |",
+        "| solver | rtol / dt | status | steps | evaluations | eval. equivalents (wall / one eval) | wall (s) | "
+        "compile (s) | load | rel. error D(T) | max abs D error over [0, T] | shape error at T |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for x in rows:
         r = x["r"]
         st = r["status"] if r["finite"] else r["status"] + " (non-finite)"
         st += " (dt beyond the linear stability limit)" if x["unstable"] else ""
-        lines.append(f"| {r['solver']} | {r['param']:g} | {st} | "
-                     f"{r['steps']} | {r['evaluations']} | {x['equiv']:.0f} | {r['wall_s']:.2f} | {r['compile_s']:.1f} | "
-                     f"{r.get('load', float('nan')):.1f} | {x['e_d']:.1e} | {x['e_traj']:.1e} | {x['e_shape']:.1e} |")
-    lines += ["", "## At equal error in D(T)", "",
-              "Tsit5 and Kvaerno5: the cheapest measured run whose error is at most the target (their cost is not "
-              "monotone in rtol: see below). Euler: log-log interpolation between the two dt that bracket the target, "
-              "and, beyond the smallest dt run, the first-order fit e = a dt (marked 'fit').", "",
-              "| target rel. error in D(T) | Tsit5: evaluations (rtol) | Kvaerno5: nominal evaluations / eval. equivalents (rtol) | "
-              "Euler: evaluations (dt) | Euler / Tsit5, evaluations | Euler / Tsit5, wall |",
-              "|---|---|---|---|---|---|"]
+        lines.append(
+            f"| {r['solver']} | {r['param']:g} | {st} | "
+            f"{r['steps']} | {r['evaluations']} | {x['equiv']:.0f} | {r['wall_s']:.2f} | {r['compile_s']:.1f} | "
+            f"{r.get('load', float('nan')):.1f} | {x['e_d']:.1e} | {x['e_traj']:.1e} | {x['e_shape']:.1e} |"
+        )
+    lines += [
+        "",
+        "## At equal error in D(T)",
+        "",
+        "Tsit5 and Kvaerno5: the cheapest measured run whose error is at most the target (their cost is not "
+        "monotone in rtol: see below). Euler: log-log interpolation between the two dt that bracket the target, "
+        "and, beyond the smallest dt run, the first-order fit e = a dt (marked 'fit').",
+        "",
+        "| target rel. error in D(T) | Tsit5: evaluations (rtol) | Kvaerno5: nominal evaluations / eval. equivalents "
+        "(rtol) | Euler: evaluations (dt) | Euler / Tsit5, evaluations | Euler / Tsit5, wall |",
+        "|---|---|---|---|---|---|",
+    ]
     fit = euler_fit(rows, meta["t_end"])
     summary = {}
     for target in (1e-3, 1e-4, 1e-5, 1e-6):
@@ -384,20 +465,27 @@ def write(cache, args):
         summary[target] = ratio
         lines.append(f"| {target:.0e} | {t_txt} | {k_txt} | {e_txt} | {ratio} | {wratio} |")
     if fit is not None:
-        lines += ["", f"Euler's error fit: e = {fit[0]:.3g} dt (observed order {fit[1]:.2f} over the runs with e < 1e-2)."]
+        lines += [
+            "",
+            f"Euler's error fit: e = {fit[0]:.3g} dt (observed order {fit[1]:.2f} over the runs with e < 1e-2).",
+        ]
     lines += ["", f"**At 1e-4 the ratio of evaluations Euler / Tsit5 is {summary[1e-4]}** (goal >= 20)."]
     lim = meta.get("euler_limit") or [{"max_abs_eig": float("nan")}]
     lam = max(e["max_abs_eig"] for e in lim)
     tsr = [x for x in rows if x["r"]["solver"] == "tsit5" and x["ok"]]
     if not disco:
-        lines += ["", "## Reading", ""] + reading_from_numbers(rows, meta, fit, summary[1e-4]) \
-            + ["", f"![error against cost](figures/error_vs_cost_{args.scene}.png)"]
+        lines += (
+            ["", "## Reading", ""]
+            + reading_from_numbers(rows, meta, fit, summary[1e-4])
+            + ["", f"![error against cost](../figures/error_vs_cost_{args.scene}.png)"]
+        )
     lines += [
         "",
         "## Reading",
         "",
         f"- Tsit5 is **stability-bound**, not accuracy-bound, at this N: from rtol = 1e-3 to 1e-7 it takes "
-        f"{min(x['r']['steps'] for x in tsr)}-{max(x['r']['steps'] for x in tsr)} steps to T = {meta['t_end']:g}, close to "
+        f"{min(x['r']['steps'] for x in tsr)}-{max(x['r']['steps'] for x in tsr)} steps to T = {meta['t_end']:g}, "
+        "close to "
         f"T |l|max / 3.3 = {meta['t_end'] * lam / 3.3:.0f} (|l|max = {lam:.1f}, Tsit5's stability interval on the "
         "negative real axis is about 3.3). Its error falls by orders of magnitude at nearly constant cost, so its "
         "cost at 1e-3, 1e-4, 1e-5 is the same ~1260 evaluations.",
@@ -414,24 +502,28 @@ def write(cache, args):
         "step pays Newton iterations and a dense Jacobian of the 2(N+1)-dimensional state: ~90 times Tsit5's wall "
         "time (its nominal 5 evaluations per step hide all of this; see the evaluation equivalents). The implicit "
         "solver pays off only where the explicit one is stability-bound by orders of magnitude (C >= 50: "
-        "`docs/stiff_matrix.md`).",
+        "`benchmarks/reports/stiff_matrix.md`).",
         "- Wall time follows evaluations for the explicit solvers (Euler's per-step overhead is lower: compare the "
         "evaluation equivalents), but the cores were shared (load 8-13), so wall ratios are only indicative.",
     ] * disco
-    lines += [
-        "",
-        "## Spatial error at this N, for comparison",
-        "",
-        "From `docs/convergence_discocyte.md` (Tsit5 rtol = 1e-8, against N = 96): at N = 24 the error in D is 6.6e-4 "
-        "(absolute) at t = 5 and 9.8e-3 at the end of the run, the shape error 7.0e-3 and 1.7e-2. The time-integration "
-        "errors in the table are to be read against these: an error in D(T) of 1e-4 relative (5e-5 absolute) is far "
-        "below the N = 24 spatial error, so at N = 24 a loose tolerance is enough for the physics; the 1e-4 target is "
-        "the issue's comparison point.",
-        "",
-        "![error against cost](figures/error_vs_cost.png)",
-    ] if disco else []
+    lines += (
+        [
+            "",
+            "## Spatial error at this N, for comparison",
+            "",
+            "From `benchmarks/reports/convergence_discocyte.md` (Tsit5 rtol = 1e-8, against N = 96): at N = 24 the "
+            "error in D is 6.6e-4 (absolute) at t = 5 and 9.8e-3 at the end of the run, the shape error 7.0e-3 and "
+            "1.7e-2. The time-integration errors in the table are to be read against these: an error in D(T) of 1e-4 "
+            "relative (5e-5 absolute) is far below the N = 24 spatial error, so at N = 24 a loose tolerance is enough "
+            "for the physics; the 1e-4 target is the issue's comparison point.",
+            "",
+            "![error against cost](../figures/error_vs_cost.png)",
+        ]
+        if disco
+        else []
+    )
     tag = "" if disco else f"_{args.scene}"
-    path = ROOT / "docs" / f"error_vs_cost{tag}.md"
+    path = ROOT / "benchmarks" / "reports" / f"error_vs_cost{tag}.md"
     path.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     import matplotlib
@@ -445,7 +537,9 @@ def write(cache, args):
         pts = [x for x in rows if x["r"]["solver"] == solver and x["ok"]]
         if not pts:
             continue
-        ax[0].loglog([x["r"]["evaluations"] for x in pts], [max(x["e_d"], 1e-16) for x in pts], mk, color=c, label=solver)
+        ax[0].loglog(
+            [x["r"]["evaluations"] for x in pts], [max(x["e_d"], 1e-16) for x in pts], mk, color=c, label=solver
+        )
         ax[1].loglog([x["r"]["wall_s"] for x in pts], [max(x["e_d"], 1e-16) for x in pts], mk, color=c, label=solver)
     for a in ax:
         a.axhline(1e-4, color="0.6", lw=0.8, ls="--")
@@ -455,8 +549,8 @@ def write(cache, args):
     ax[1].set_xlabel("wall time (s, compile excluded)")
     fig.suptitle(f"{SCENES[args.scene]}, N = {meta['n']}, T = {meta['t_end']:g}", fontsize=9)
     fig.tight_layout()
-    (ROOT / "docs" / "figures").mkdir(exist_ok=True, parents=True)
-    fig.savefig(ROOT / "docs" / "figures" / f"error_vs_cost{tag}.png", dpi=130)
+    (ROOT / "benchmarks" / "figures").mkdir(exist_ok=True, parents=True)
+    fig.savefig(ROOT / "benchmarks" / "figures" / f"error_vs_cost{tag}.png", dpi=130)
 
 
 if __name__ == "__main__":

@@ -4,7 +4,7 @@
 
 Each scene is an example file (`examples/dc_*.toml`, `examples/rbc_ac_*.toml`), run with
 `capjax.run.run_scene` (results in `benchmarks/results/electric/NAME.nc`, so an
-interrupted sweep resumes where it stopped). Writes `docs/paper_electric.md`: status,
+interrupted sweep resumes where it stopped). Writes `benchmarks/reports/paper_electric.md`: status,
 stopping time, D, the area change (final and extreme), the polar dimple, and where V_m
 peaks, beside the paper's statement for that scene.
 """
@@ -12,7 +12,6 @@ peaks, beside the paper's statement for that scene.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import platform
 from datetime import date
@@ -54,12 +53,14 @@ def summarise(name, res_path, scene):
         "time_unit": ds.attrs.get("time_unit", "t_H"),
         "deformation": float(last["deformation"]),
         "area_change_percent": float(last["area_change_percent"]),
-        "area_change_extreme_percent": float(ds["area_change_percent"].values[np.argmax(np.abs(ds["area_change_percent"].values))]),
+        "area_change_extreme_percent": float(
+            ds["area_change_percent"].values[np.argmax(np.abs(ds["area_change_percent"].values))]
+        ),
         "dimple": float(np.max(y) - y[0]),
         "volume_drift": float(last["volume_drift"]),
         "wall_s": float(ds.attrs["wall_time_s"]),
         "steps": int(ds.attrs["num_steps"]),
-        "n": scene.n,
+        "n": scene.shape.n,
     }
     if "transmembrane_potential" in ds:
         vm = np.abs(last["transmembrane_potential"].values)
@@ -81,16 +82,19 @@ def main(argv=None):
     summary_path = OUT / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
     for name in names:
-        scene = dataclasses.replace(Scene.from_toml(ROOT / "examples" / f"{name}.toml"), n=args.n)
+        scene = Scene.from_toml(ROOT / "examples" / f"{name}.toml").replace(shape={"n": args.n})
         key = f"{name}|N={args.n}"
         if key not in summary:
             res = run_scene(scene, OUT / f"N{args.n}")
             summary[key] = summarise(name, res.path, scene)
             summary_path.write_text(json.dumps(summary, indent=1))
         r = summary[key]
-        print(f"{name:28s} {r['status']:13s} t={r['t_final']:9.1f} {r['time_unit']} D={r['deformation']:+.4f} "
-              f"dA={r['area_change_percent']:+.2f}% (extreme {r['area_change_extreme_percent']:+.2f}%) "
-              f"dimple={r['dimple']:+.3f} wall={r['wall_s']:.0f}s", flush=True)
+        print(
+            f"{name:28s} {r['status']:13s} t={r['t_final']:9.1f} {r['time_unit']} D={r['deformation']:+.4f} "
+            f"dA={r['area_change_percent']:+.2f}% (extreme {r['area_change_extreme_percent']:+.2f}%) "
+            f"dimple={r['dimple']:+.3f} wall={r['wall_s']:.0f}s",
+            flush=True,
+        )
     write_docs(summary)
 
 
@@ -103,19 +107,22 @@ def write_docs(summary):
         "`dimple` = max(y) − y(pole) of the final shape (> 0: the poles are still concave). "
         "V_m peak: arc-length fraction (0 = pole, 0.5 = equator) where |V_m| is largest on the upper half.",
         "",
-        "| scene | paper | N | status | t_final | D | area change % | extreme % | dimple | V_m max | V_m peak at | steps | wall (s) |",
+        "| scene | paper | N | status | t_final | D | area change % | extreme % | dimple | V_m max | V_m peak at "
+        "| steps | wall (s) |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for key, r in summary.items():
+    for r in summary.values():
         vm = "-" if "vm_max" not in r else f"{r['vm_max']:.3f}"
         at = "-" if "vm_peak_at_arc_fraction" not in r else f"{r['vm_peak_at_arc_fraction']:.2f}"
         lines.append(
-            f"| {r['name']} | {PAPER.get(r['name'], '')} | {r['n']} | {r['status']} | {r['t_final']:.1f} {r['time_unit']} | "
+            f"| {r['name']} | {PAPER.get(r['name'], '')} | {r['n']} | {r['status']} | "
+            f"{r['t_final']:.1f} {r['time_unit']} | "
             f"{r['deformation']:+.4f} | {r['area_change_percent']:+.2f} | {r['area_change_extreme_percent']:+.2f} | "
-            f"{r['dimple']:+.3f} | {vm} | {at} | {r['steps']} | {r['wall_s']:.0f} |")
-    doc = ROOT / "docs" / "paper_electric.md"
+            f"{r['dimple']:+.3f} | {vm} | {at} | {r['steps']} | {r['wall_s']:.0f} |"
+        )
+    doc = ROOT / "benchmarks" / "reports" / "paper_electric.md"
     old = doc.read_text() if doc.exists() else ""
-    prose = old[old.index("\n## ") + 1:] if "\n## " in old else ""  # the hand-written reading is kept
+    prose = old[old.index("\n## ") + 1 :] if "\n## " in old else ""  # the hand-written reading is kept
     doc.write_text("\n".join(lines) + "\n\n" + prose)
 
 

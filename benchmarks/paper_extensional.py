@@ -3,8 +3,8 @@
     python benchmarks/paper_extensional.py [--n 32] [--only discocyte|pozrikidis] [--fresh]
 
 Runs every case to its steady state (or a named stop), prints a table, writes
-`docs/paper_extensional.md` (tables beside the paper's numbers) and
-`docs/figures/paper_extensional_*.png` (shapes). Results are cached in
+`benchmarks/reports/paper_extensional.md` (tables beside the paper's numbers) and
+`benchmarks/figures/paper_extensional_*.png` (shapes). Results are cached in
 `benchmarks/results/paper_extensional_N{n}.json`, so an interrupted run resumes.
 
 Cases (Das, Deshmukh & Thaokar, sections 3.1 and the appendix):
@@ -32,10 +32,11 @@ import jax.numpy as jnp
 import numpy as np
 
 import capjax
-from capjax.integrate.solve import simulate
+from capjax.integrate import SolveOptions, simulate, solver_from_name
 
 ROOT = Path(__file__).resolve().parents[1]
-DOCS = ROOT / "docs"
+REPORTS = ROOT / "benchmarks" / "reports"
+FIGURES = ROOT / "benchmarks" / "figures"
 RESULTS = ROOT / "benchmarks" / "results"
 
 DISCOCYTE = [
@@ -68,11 +69,19 @@ def concavity(r, y) -> float:
 def run_case(rest, C, ca, kappa_b, n, t_end, solver, max_steps=200000):
     r0, y0 = rest
     bending = capjax.Bending(kappa_b) if kappa_b > 0 else None
-    model = capjax.CapsuleModel.create(r0, y0, capjax.Skalak.from_young(1.0, C), capjax.Extensional(ca), bending=bending)
+    model = capjax.CapsuleModel.create(
+        r0, y0, capjax.Skalak.from_young(1.0, C), capjax.Extensional(ca), bending=bending
+    )
     ts = np.linspace(0.0, t_end, 401)[1:]
     t0 = time.perf_counter()
-    traj = eqx.filter_jit(simulate)(model, t_end, jnp.asarray(ts), solver=solver, rtol=1e-7, atol=1e-9,
-                                    steady_tol=1e-4 * ca, max_steps=max_steps)
+    traj = eqx.filter_jit(simulate)(
+        model,
+        t_end,
+        jnp.asarray(ts),
+        options=SolveOptions(
+            solver=solver_from_name(solver), rtol=1e-7, atol=1e-9, steady_tol=1e-4 * ca, max_steps=max_steps
+        ),
+    )
     traj = jax.block_until_ready(traj)
     wall = time.perf_counter() - t0
     valid = np.isfinite(np.asarray(traj.ts))
@@ -80,7 +89,9 @@ def run_case(rest, C, ca, kappa_b, n, t_end, solver, max_steps=200000):
     geo0 = capjax.geometry(model.rest.r, model.rest.y)
     a0 = float(capjax.area(geo0))
     v0 = float(capjax.volume(geo0))
-    areas = np.array([float(capjax.area(capjax.geometry(jnp.asarray(r), jnp.asarray(y)))) for r, y in zip(states.r, states.y)])
+    areas = np.array(
+        [float(capjax.area(capjax.geometry(jnp.asarray(r), jnp.asarray(y)))) for r, y in zip(states.r, states.y)]
+    )
     rf, yf = np.asarray(traj.state_final.r), np.asarray(traj.state_final.y)
     gf = capjax.geometry(jnp.asarray(rf), jnp.asarray(yf))
     change = 100.0 * (areas / a0 - 1.0)
@@ -101,11 +112,19 @@ def run_case(rest, C, ca, kappa_b, n, t_end, solver, max_steps=200000):
         "concavity": concavity(rf, yf),
         "concavity_rest": concavity(np.asarray(r0), np.asarray(y0)),
         "t_open": float(t_saved[opened[0]]) if opened.size else None,
-        "series": {"t": t_saved.tolist(), "dimple": dimple.tolist(), "area_change_percent": change.tolist(),
-                   "deformation": [float(capjax.deformation(jnp.asarray(r), jnp.asarray(y))) for r, y in zip(states.r, states.y)]},
-        "snapshots": {"t": np.asarray(traj.ts)[valid][:: max(1, valid.sum() // 8)].tolist(),
-                      "r": states.r[:: max(1, valid.sum() // 8)].tolist(),
-                      "y": states.y[:: max(1, valid.sum() // 8)].tolist()},
+        "series": {
+            "t": t_saved.tolist(),
+            "dimple": dimple.tolist(),
+            "area_change_percent": change.tolist(),
+            "deformation": [
+                float(capjax.deformation(jnp.asarray(r), jnp.asarray(y))) for r, y in zip(states.r, states.y)
+            ],
+        },
+        "snapshots": {
+            "t": np.asarray(traj.ts)[valid][:: max(1, valid.sum() // 8)].tolist(),
+            "r": states.r[:: max(1, valid.sum() // 8)].tolist(),
+            "y": states.y[:: max(1, valid.sum() // 8)].tolist(),
+        },
         "final": {"r": rf.tolist(), "y": yf.tolist()},
     }
 
@@ -122,7 +141,9 @@ def figure(results, keys, title, path):
         snaps = res["snapshots"]
         for i, (r, y) in enumerate(zip(snaps["r"], snaps["y"])):
             c = plt.cm.viridis(i / max(1, len(snaps["r"]) - 1))
-            ax.plot(np.concatenate([r, -np.asarray(r)[::-1]]), np.concatenate([y, np.asarray(y)[::-1]]), color=c, lw=0.7)
+            ax.plot(
+                np.concatenate([r, -np.asarray(r)[::-1]]), np.concatenate([y, np.asarray(y)[::-1]]), color=c, lw=0.7
+            )
         rf, yf = np.asarray(res["final"]["r"]), np.asarray(res["final"]["y"])
         ax.plot(np.concatenate([rf, -rf[::-1]]), np.concatenate([yf, yf[::-1]]), "k", lw=1.6)
         ax.set_aspect("equal")
@@ -144,7 +165,10 @@ def main(argv=None):
     args = p.parse_args(argv)
     RESULTS.mkdir(parents=True, exist_ok=True)
     # one cache per (resolution, subset): runs of different subsets may go side by side
-    cache = RESULTS / f"paper_extensional_N{args.n}{'' if args.only in (None, 'discocyte', 'pozrikidis') else '_' + args.only}.json"
+    cache = (
+        RESULTS
+        / f"paper_extensional_N{args.n}{'' if args.only in (None, 'discocyte', 'pozrikidis') else '_' + args.only}.json"
+    )
     results = {} if args.fresh or not cache.exists() else json.loads(cache.read_text())
 
     def solve(key, rest, C, ca, kb, t_end, solver="tsit5", max_steps=200000):
@@ -154,10 +178,13 @@ def main(argv=None):
         res["solver"] = solver
         results[key] = res
         cache.write_text(json.dumps(results))
-        print(f"{key:40s} {res['status']:13s} t={res['t_final']:8.2f} steps={res['steps']:6d} "
-              f"wall={res['wall_s']:7.1f}s D={res['deformation']:.4f} dA={res['area_change_percent']:+.2f}% "
-              f"(extreme {res['area_change_extreme_percent']:+.2f}% at t={res['t_area_extreme']:.1f}) "
-              f"dV={res['volume_drift']:.1e} dimple={res['concavity']:+.3f}", flush=True)
+        print(
+            f"{key:40s} {res['status']:13s} t={res['t_final']:8.2f} steps={res['steps']:6d} "
+            f"wall={res['wall_s']:7.1f}s D={res['deformation']:.4f} dA={res['area_change_percent']:+.2f}% "
+            f"(extreme {res['area_change_extreme_percent']:+.2f}% at t={res['t_area_extreme']:.1f}) "
+            f"dV={res['volume_drift']:.1e} dimple={res['concavity']:+.3f}",
+            flush=True,
+        )
         return res
 
     if args.only in (None, "discocyte"):
@@ -179,8 +206,15 @@ def main(argv=None):
                 # the stiff C = 50 over that span (the implicit solver's Jacobians cost more here)
                 # Pozrikidis had no bending; the paper says kappa_b = 1e-3 "for the analyses": run both
                 for kb in (0.0, 1e-3):
-                    solve(f"P2|eps={eps:g}|k_s={ks:g}|C={C:g}" + (f"|kappa_b={kb:g}" if kb else ""), rest, C, 1.0 / ks, kb,
-                          40.0, max_steps=20000)
+                    solve(
+                        f"P2|eps={eps:g}|k_s={ks:g}|C={C:g}" + (f"|kappa_b={kb:g}" if kb else ""),
+                        rest,
+                        C,
+                        1.0 / ks,
+                        kb,
+                        40.0,
+                        max_steps=20000,
+                    )
     write_docs(results, args.n)
 
 
@@ -194,7 +228,7 @@ def write_docs(results, n):
     for key, res in results.items():
         merged[key] = dict(res, n=n)
     results = merged
-    (DOCS / "figures").mkdir(parents=True, exist_ok=True)
+    (FIGURES).mkdir(parents=True, exist_ok=True)
     lines = [
         "# The paper's extensional-flow results, reproduced",
         "",
@@ -209,7 +243,8 @@ def write_docs(results, n):
         "positive, biconcave; negative: the poles have opened). Area change is at steady state; "
         "`extreme` is the largest |area change| on the way.",
         "",
-        "| C | Ca_f | paper | N | status | t_final | t_open | steps | wall (s) | D | area change % | extreme % | volume drift | dimple | capjax says |",
+        "| C | Ca_f | paper | N | status | t_final | t_open | steps | wall (s) | D | area change % | extreme % "
+        "| volume drift | dimple | capjax says |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for C, ca, paper in DISCOCYTE:
@@ -231,31 +266,33 @@ def write_docs(results, n):
         "Skalak law at fixed E_s (k_s = E_s/(mu e a) = 3k), lambda = 1, t in [0, 40], without bending "
         "(Pozrikidis) and with the paper's kappa_b = 1e-3.",
         "",
-        "| epsilon | k_s | C | kappa_b | paper area change % | capjax at t_final % | capjax extreme % | D | N | solver | status | steps | wall (s) |",
+        "| epsilon | k_s | C | kappa_b | paper area change % | capjax at t_final % | capjax extreme % | D | N | solver "
+        "| status | steps | wall (s) |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for eps, ks, table in POZRIKIDIS:
         for C, paper in table.items():
-          for kb in (0.0, 1e-3):
-            key = f"P2|eps={eps:g}|k_s={ks:g}|C={C:g}" + (f"|kappa_b={kb:g}" if kb else "")
-            if key not in results:
-                continue
-            r = results[key]
-            lines.append(
-                f"| {eps:g} | {ks:g} | {C:g} | {kb:g} | {paper} | {r['area_change_percent']:+.2f} | "
-                f"{r['area_change_extreme_percent']:+.2f} | {r['deformation']:.4f} | {r['n']} | {r.get('solver', 'tsit5')} | "
-                f"{r['status']} | {r['steps']} | {r['wall_s']:.0f} |"
-            )
-    (DOCS / "paper_extensional.md").write_text("\n".join(lines) + "\n" + NOTES)
+            for kb in (0.0, 1e-3):
+                key = f"P2|eps={eps:g}|k_s={ks:g}|C={C:g}" + (f"|kappa_b={kb:g}" if kb else "")
+                if key not in results:
+                    continue
+                r = results[key]
+                lines.append(
+                    f"| {eps:g} | {ks:g} | {C:g} | {kb:g} | {paper} | {r['area_change_percent']:+.2f} | "
+                    f"{r['area_change_extreme_percent']:+.2f} | {r['deformation']:.4f} | {r['n']} | "
+                    f"{r.get('solver', 'tsit5')} | "
+                    f"{r['status']} | {r['steps']} | {r['wall_s']:.0f} |"
+                )
+    (REPORTS / "paper_extensional.md").write_text("\n".join(lines) + "\n" + NOTES)
     keys = [k for k in results if k.startswith("discocyte|C=1|")]
     if keys:
-        figure(results, keys, "discocyte, C = 1", DOCS / "figures" / "paper_extensional_c1.png")
+        figure(results, keys, "discocyte, C = 1", FIGURES / "paper_extensional_c1.png")
     keys = [k for k in results if k.startswith("discocyte|C=10|")]
     if keys:
-        figure(results, keys, "discocyte, C = 10", DOCS / "figures" / "paper_extensional_c10.png")
+        figure(results, keys, "discocyte, C = 10", FIGURES / "paper_extensional_c10.png")
     keys = [k for k in results if k.startswith("P2|")]
     if keys:
-        figure(results, keys, "oblate spheroids (Pozrikidis 1990)", DOCS / "figures" / "paper_extensional_pozrikidis.png")
+        figure(results, keys, "oblate spheroids (Pozrikidis 1990)", FIGURES / "paper_extensional_pozrikidis.png")
 
 
 NOTES = """
@@ -289,7 +326,7 @@ confirm it. The opened shapes near the threshold are compressed strongly:
 At Ca_f = 0.1 the area passes through −12.8 % on the way (t ≈ 14), the paper's "about 13 %".
 N = 32 under-resolves the pointed steady shape at Ca_f = 0.1: with the tighter steady
 tolerance used here, Tsit5 at N = 32 does not settle, and the volume drifts by 1e-2.
-`docs/convergence_discocyte.md` gives the N-dependence; N = 48 reaches the steady state.
+`benchmarks/reports/convergence_discocyte.md` gives the N-dependence; N = 48 reaches the steady state.
 
 **Discocyte, C = 10.** The stiff area modulus, 5.5 E_s, makes Tsit5 step at its stability
 limit, about 10 steps per unit time at N = 24 (17 at N = 32). The implicit Kvaerno5 was slower
@@ -297,13 +334,13 @@ still: its dense Jacobian costs about 50 vector-field evaluations per step. More
 the C = 10 discocyte is compressed (its area decreases in this flow and the stiff area modulus
 turns that into a large negative tension), and N = 24-32 under-resolve the buckling modes of the
 compressed, weakly bending membrane: the runs end in a sudden snap that capjax stops as
-`volume_lost` or `mesh_tangled`. `docs/discocyte_c10.md` has the resolution study and the
+`volume_lost` or `mesh_tangled`. `benchmarks/reports/discocyte_c10.md` has the resolution study and the
 threshold at N = 64-96, where the buckling modes are resolved: Ca_f = 0.015, 0.03 and 0.04 stay
 biconcave, 0.045, 0.05 and 0.1 open into prolate spheroids (0.1 through elongated shapes with
 concave ends; steady area change -9.3 %, the paper's "~10 %"). capjax's C = 10 threshold lies
 in (0.040, 0.045], about 10 % above the paper's 0.04 (which opens in its figure).
 
-Figures: `docs/figures/paper_extensional_c1.png`, `_c10.png`, `_pozrikidis.png`
+Figures: `benchmarks/figures/paper_extensional_c1.png`, `_c10.png`, `_pozrikidis.png`
 (snapshots coloured by time, final shape in black, mirrored about the axis).
 """
 

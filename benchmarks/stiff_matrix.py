@@ -19,13 +19,12 @@ estimated error. The stated accuracy of a steady state: the spectral tail (shape
 estimate, `capjax.diagnostics.snapshot`), the volume drift (conserved by the physics), the
 residual max |dx/dt| at the stop, and the companion difference when run.
 
-Results are cached in `benchmarks/results/stiff_matrix_N{n}.json`; writes `docs/stiff_matrix.md`.
+Results are cached in `benchmarks/results/stiff_matrix_N{n}.json`; writes `benchmarks/reports/stiff_matrix.md`.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import platform
@@ -39,13 +38,20 @@ import jax.numpy as jnp
 import numpy as np
 
 from capjax.geometry import meridian, spectral
-from capjax.integrate.solve import simulate
+from capjax.integrate import SolveOptions, simulate, solver_from_name
 from capjax.scene import Scene
 
 ROOT = Path(__file__).resolve().parents[1]
 
-ALLOWED = ("steady_state", "poles_merging", "mesh_tangled", "nonfinite_state", "resolution_lost", "volume_lost",
-           "max_steps")
+ALLOWED = (
+    "steady_state",
+    "poles_merging",
+    "mesh_tangled",
+    "nonfinite_state",
+    "resolution_lost",
+    "volume_lost",
+    "max_steps",
+)
 FINDINGS = """
 1. **No case returned NaN**, and every stiff case ended well: at C = 50 and 100 Tsit5 runs into its step
    budget (`max_steps`: stability-bound, the state kept is finite, resolved and within 1e-4 of the steady
@@ -53,8 +59,9 @@ FINDINGS = """
    1e-4). kappa_b from 0 to 1e-2, lambda from 0.1 to 10 (the steady D is independent of lambda to 1e-4, as
    it must be: at steady state the membrane is at rest), the oblate P2 spheroid at Ca_f = 0.05, and the AC
    periodic state from omega t_e = 0.01 to 100 are steady with spectral tails <= 5e-4 and volume drifts <= 4e-4.
-   The collapsing DC case ends as `poles_merging` at t = 24.7 t_e (25.0 at N = 24 in `docs/paper_electric.md`)
-   with its trajectory kept; the time-integrated AC run (omega t_e = 100) uses its step budget on the periods.
+   The collapsing DC case ends as `poles_merging` at t = 24.7 t_e (25.0 at N = 24 in
+   `benchmarks/reports/paper_electric.md`) with its trajectory kept; the time-integrated AC run (omega t_e = 100)
+   uses its step budget on the periods.
 2. **Found and fixed: large deformation at N = 16 returned a plausible but wrong shape without a failure
    stop.** With the old `volume_lost` limit (50 %) the sphere at Ca_f = 0.1 and the discocyte without bending
    at Ca_f = 0.05 ran to `end_time` with their volume drifted by +14 % and +38 %, and the oblate spheroid at
@@ -68,21 +75,46 @@ FINDINGS = """
    volume_limit=)`, `[run] volume_limit`), between the drift of resolved runs (1e-5 to 1e-2) and that of these
    failures: the table above shows these cases stopped as `volume_lost`. Not done: a volume correction at
    lambda = 1 (remove the net normal flux) or node redistribution along the arc, which would let such runs go on.
-3. Related (from `docs/error_vs_cost.md`): fixed-step Euler beyond its linear stability limit (dt = 0.15 at
-   N = 24, limit 0.126) does not blow up: the unstable mode saturates into a ripple, and the run ends as
-   `end_time` with D only 1.3e-3 off but a shape error of 4.8e-2. No event names this; the residual would.
+3. Related (from `benchmarks/reports/error_vs_cost.md`): fixed-step Euler beyond its linear stability limit
+   (dt = 0.15 at N = 24, limit 0.126) does not blow up: the unstable mode saturates into a ripple, and the run
+   ends as `end_time` with D only 1.3e-3 off but a shape error of 4.8e-2. No event names this; the residual would.
 4. Tsit5's `max_steps` stops at C >= 50 are the step-size controller's noise floor: residual 3-5e-5 above
-   steady_tol = 1e-5 (the mechanism of `docs/forward_core.md`). Use `solver = "kvaerno5"` for C >= 10 with tight
-   steady tolerances.
+   steady_tol = 1e-5 (the mechanism of `docs/method/forward_core.md`). Use `solver = "kvaerno5"` for C >= 10
+   with tight steady tolerances.
 """
 # end_time is allowed only where no steady state exists (a time-integrated AC field)
 ALLOWED_END_TIME = ("ac_time_omega100",)
 
-BASE = dict(name="base", shape="sphere", n=16, law="skalak", C=1.0, kappa_b=1e-3, flow="extensional", Ca_f=0.05,
-            viscosity_ratio=1.0, t_end=1000.0, save_every=1000.0, solver="tsit5", rtol=1e-6, atol=1e-8,
-            steady_tol=1e-5, max_steps=4000)
-AC = dict(flow="quiescent", Ca_f=0.0, Ca_e=0.5, sigma_r=10.0, eps_r=1.0, Cm=50.0, Gm=0.0, charging="full",
-          periodic=True, t_H=1.0)
+BASE = dict(
+    name="base",
+    shape="sphere",
+    n=16,
+    law="skalak",
+    C=1.0,
+    kappa_b=1e-3,
+    flow="extensional",
+    Ca_f=0.05,
+    viscosity_ratio=1.0,
+    t_end=1000.0,
+    save_every=1000.0,
+    solver="tsit5",
+    rtol=1e-6,
+    atol=1e-8,
+    steady_tol=1e-5,
+    max_steps=4000,
+)
+AC = dict(
+    flow="quiescent",
+    Ca_f=0.0,
+    Ca_e=0.5,
+    sigma_r=10.0,
+    eps_r=1.0,
+    Cm=50.0,
+    Gm=0.0,
+    charging="full",
+    periodic=True,
+    t_H=1.0,
+)
 
 
 def cases() -> dict[str, dict]:
@@ -108,27 +140,31 @@ def cases() -> dict[str, dict]:
 
 
 def scene_for(name: str, over: dict, n: int) -> Scene:
+    """The case's scene: BASE (or an example file) with the case's keys, in the flat names of the
+    result files' scene record (`Scene.resolved`)."""
     over = dict(over)
     if "toml" in over:
-        sc = Scene.from_toml(ROOT / "examples" / f"{over.pop('toml')}.toml")
-        return dataclasses.replace(sc, n=n, **over)
+        d = Scene.from_toml(ROOT / "examples" / f"{over.pop('toml')}.toml").resolved()
+        d["nondimensional"].update(over, n=n)
+        return Scene.from_resolved(d)
     kw = dict(BASE, **over, name=name.replace("=", ""))
     kw["n"] = n
-    return Scene(**kw)
+    return Scene.from_resolved({"nondimensional": kw, "physical": None})
 
 
 def traced(model):
     """Python-float parameters as arrays, so cases that differ only in values share one compiled
-    solve. The viscosity ratio stays static when it is 1 (that scene compiles no double layer)."""
-    lam = model.viscosity_ratio
-    arr = jax.tree.map(lambda x: jnp.asarray(x, dtype=jnp.float64) if isinstance(x, float) and not isinstance(x, bool) else x,
-                       model)
-    return eqx.tree_at(lambda m: m.viscosity_ratio, arr, lam) if isinstance(lam, float) and lam == 1.0 else arr
+    solve. Matched viscosities stay so (the model holds `viscosity_ratio=None`: no double layer)."""
+    return jax.tree.map(
+        lambda x: jnp.asarray(x, dtype=jnp.float64) if isinstance(x, float) and not isinstance(x, bool) else x, model
+    )
 
 
 def _solve(model, t_end, solver, rtol, atol, steady_tol, max_steps):
-    tr = simulate(model, t_end, jnp.asarray([t_end]), solver=solver, rtol=rtol, atol=atol, steady_tol=steady_tol,
-                  max_steps=max_steps, dt0=1e-3)
+    options = SolveOptions(
+        solver=solver_from_name(solver), rtol=rtol, atol=atol, steady_tol=steady_tol, max_steps=max_steps, dt0=1e-3
+    )
+    tr = simulate(model, t_end, jnp.asarray([t_end]), options=options)
     s = tr.state_final
     geo = meridian.geometry(s.r, s.y)
     rest = meridian.geometry(model.rest.r, model.rest.y)
@@ -137,7 +173,9 @@ def _solve(model, t_end, solver, rtol, atol, steady_tol, max_steps):
         "D": meridian.deformation(s.r, s.y),
         "area_change_percent": 100.0 * (meridian.area(geo) / meridian.area(rest) - 1.0),
         "volume_drift": meridian.volume(geo) / meridian.volume(rest) - 1.0,
-        "spectral_tail": jnp.maximum(spectral.spectral_tail(s.r, spectral.ODD), spectral.spectral_tail(s.y, spectral.EVEN)),
+        "spectral_tail": jnp.maximum(
+            spectral.spectral_tail(s.r, spectral.ODD), spectral.spectral_tail(s.y, spectral.EVEN)
+        ),
         "residual": jnp.max(jnp.stack([jnp.max(jnp.abs(a)) for a in jax.tree.leaves(rate)])),
         "pole_gap": s.y[0] - s.y[-1],
     }
@@ -150,7 +188,8 @@ _COMPILED: dict = {}
 def run_case(name: str, sc: Scene) -> dict:
     model = traced(sc.build())
     params, static = eqx.partition(model, eqx.is_array)
-    cfg = (sc.t_end, sc.solver, sc.rtol, sc.atol, sc.steady_tol, sc.max_steps)
+    run = sc.run
+    cfg = (run.t_end, run.solver, run.rtol, run.atol, run.steady_tol, run.max_steps)
     shapes = tuple((a.shape, str(a.dtype)) for a in jax.tree.leaves(params))
     key = (cfg, jax.tree.structure(params), shapes, static)
     try:
@@ -168,11 +207,23 @@ def run_case(name: str, sc: Scene) -> dict:
     t0 = time.perf_counter()
     tr, diag = jax.block_until_ready(fn(model))
     wall = time.perf_counter() - t0
-    out = {"name": name, "n": sc.n, "solver": sc.solver, "status": tr.status(), "t_final": float(tr.t_final),
-           "t_end": sc.t_end, "max_steps": sc.max_steps, "steps": int(tr.num_steps), "wall_s": wall,
-           "compile_s": compile_s, "shared_compile": hit, "steady_tol": sc.steady_tol,
-           "r": np.asarray(tr.state_final.r).tolist(), "y": np.asarray(tr.state_final.y).tolist(),
-           "load": os.getloadavg()[0]}
+    out = {
+        "name": name,
+        "n": sc.shape.n,
+        "solver": run.solver,
+        "status": tr.status(),
+        "t_final": float(tr.t_final),
+        "t_end": run.t_end,
+        "max_steps": run.max_steps,
+        "steps": int(tr.num_steps),
+        "wall_s": wall,
+        "compile_s": compile_s,
+        "shared_compile": hit,
+        "steady_tol": run.steady_tol,
+        "r": np.asarray(tr.state_final.r).tolist(),
+        "y": np.asarray(tr.state_final.y).tolist(),
+        "load": os.getloadavg()[0],
+    }
     out.update({k: float(v) for k, v in diag.items()})
     return out
 
@@ -220,8 +271,14 @@ def main(argv=None):
     res = json.loads(path.read_text()) if path.exists() else {}
     meta = res.setdefault("meta", {})
     if not args.write_only:
-        meta.update({"machine": f"{platform.machine()} {platform.processor()}", "cpus": os.cpu_count(), "jax": jax.__version__,
-                     "date": datetime.now().isoformat(timespec="minutes")})
+        meta.update(
+            {
+                "machine": f"{platform.machine()} {platform.processor()}",
+                "cpus": os.cpu_count(),
+                "jax": jax.__version__,
+                "date": datetime.now().isoformat(timespec="minutes"),
+            }
+        )
         meta.setdefault("load_start", os.getloadavg()[0])
         for name in args.names or list(cs):
             if name not in res:
@@ -234,8 +291,9 @@ def main(argv=None):
             r = res[name]
             if args.companion and "error" not in r and r["status"] == "steady_state" and "companion" not in r:
                 c = run_case(name, scene_for(name, cs[name], args.companion))
-                r["companion"] = {k: c[k] for k in ("n", "status", "t_final", "steps", "D", "spectral_tail",
-                                                    "volume_drift", "wall_s")}
+                r["companion"] = {
+                    k: c[k] for k in ("n", "status", "t_final", "steps", "D", "spectral_tail", "volume_drift", "wall_s")
+                }
                 path.write_text(json.dumps(res))
                 print(f"   companion N={args.companion}: {c['status']} D={c['D']:.6f} (vs {r['D']:.6f})", flush=True)
         meta["load_end"] = os.getloadavg()[0]
@@ -247,10 +305,13 @@ def show(r):
     if "error" in r:
         print(f"{r['name']:24s} ERROR {r['error']}", flush=True)
         return
-    print(f"{r['name']:24s} {r['status']:15s} t={r['t_final']:8.2f} steps={r['steps']:6d} D={r['D']:+.5f} "
-          f"dA={r['area_change_percent']:+.2f}% dV={r['volume_drift']:+.1e} tail={r['spectral_tail']:.1e} "
-          f"res={r['residual']:.1e} wall={r['wall_s']:.1f}s compile={r['compile_s']:.1f}s load={r['load']:.1f} "
-          f"-> {verdict(r)}", flush=True)
+    print(
+        f"{r['name']:24s} {r['status']:15s} t={r['t_final']:8.2f} steps={r['steps']:6d} D={r['D']:+.5f} "
+        f"dA={r['area_change_percent']:+.2f}% dV={r['volume_drift']:+.1e} tail={r['spectral_tail']:.1e} "
+        f"res={r['residual']:.1e} wall={r['wall_s']:.1f}s compile={r['compile_s']:.1f}s load={r['load']:.1f} "
+        f"-> {verdict(r)}",
+        flush=True,
+    )
 
 
 def write(res, cs):
@@ -258,8 +319,8 @@ def write(res, cs):
     lines = [
         "# Stiff and extreme cases: steady with a stated accuracy, or a named stop",
         "",
-        f"`python benchmarks/stiff_matrix.py`, {meta.get('date')}, {meta.get('machine')} ({meta.get('cpus')} cores shared "
-        f"with other jobs; load average {meta.get('load_start', float('nan')):.1f} at the start, "
+        f"`python benchmarks/stiff_matrix.py`, {meta.get('date')}, {meta.get('machine')} ({meta.get('cpus')} cores "
+        f"shared with other jobs; load average {meta.get('load_start', float('nan')):.1f} at the start, "
         f"{meta.get('load_end', float('nan')):.1f} at the end; per-case load below), jax {meta.get('jax')}, cpu. Wall "
         "times exclude compilation and are upper bounds.",
         "",
@@ -291,12 +352,14 @@ def write(res, cs):
             continue
         comp = r.get("companion")
         v = verdict(r) + ("" if comp is None else f"; N = {comp['n']}: {comp['status']}, D = {comp['D']:.5f}")
-        lines.append(f"| {name} | {ch} | {r['solver']} | {r['status']} | {r['t_final']:.2f} | {r['steps']} | {r['D']:+.5f} | "
-                     f"{r['area_change_percent']:+.3f} | {r['volume_drift']:+.1e} | {r['spectral_tail']:.1e} | "
-                     f"{r['residual']:.1e} | {r['pole_gap']:.3f} | {r['wall_s']:.1f} | {r['compile_s']:.1f} | "
-                     f"{r['load']:.1f} | {v} |")
+        lines.append(
+            f"| {name} | {ch} | {r['solver']} | {r['status']} | {r['t_final']:.2f} | {r['steps']} | {r['D']:+.5f} | "
+            f"{r['area_change_percent']:+.3f} | {r['volume_drift']:+.1e} | {r['spectral_tail']:.1e} | "
+            f"{r['residual']:.1e} | {r['pole_gap']:.3f} | {r['wall_s']:.1f} | {r['compile_s']:.1f} | "
+            f"{r['load']:.1f} | {v} |"
+        )
     lines += ["", "## Findings", "", FINDINGS.strip()]
-    path = ROOT / "docs" / "stiff_matrix.md"
+    path = ROOT / "benchmarks" / "reports" / "stiff_matrix.md"
     text = "\n".join(lines) + "\n"
     path.write_text(text)
     print(text)

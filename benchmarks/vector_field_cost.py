@@ -10,7 +10,7 @@ compiles only the physics it uses:
 - no bending (kappa_b = 0);
 - lambda = 1 (no double layer);
 - no electric field (no Laplace operators or charge).
-Writes `docs/vector_field_cost.md` and `docs/figures/vector_field_cost.png`.
+Writes `benchmarks/reports/vector_field_cost.md` and `benchmarks/figures/vector_field_cost.png`.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ import numpy as np
 
 import capjax
 from capjax.electrostatics.applied import ElectricField
-from capjax.electrostatics.charging import MembraneElectrics
+from capjax.electrostatics.charging import FullCharging, MembraneElectrics, SimplifiedCharging
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -36,8 +36,13 @@ ROOT = Path(__file__).resolve().parents[1]
 def make(n, kappa_b=1e-3, lam=1.0, electric=None, flow=0.1):
     r, y = capjax.evans_fung(n)
     return capjax.CapsuleModel.create(
-        r, y, capjax.Skalak.from_young(1.0, 1.0), capjax.Extensional(flow) if flow else capjax.Quiescent(),
-        bending=capjax.Bending(kappa_b) if kappa_b else None, viscosity_ratio=lam, electric=electric,
+        r,
+        y,
+        capjax.Skalak.from_young(1.0, 1.0),
+        capjax.Extensional(flow) if flow else capjax.Quiescent(),
+        bending=capjax.Bending(kappa_b) if kappa_b else None,
+        viscosity_ratio=lam,
+        electric=electric,
     )
 
 
@@ -75,14 +80,22 @@ def main(argv=None):
     for n in args.ns:
         m = measure(make(n), args.repeat)
         rows.append((n, m))
-        print(f"N={n:4d} eval {m['eval_ms']:8.2f} ms  compile {m['compile_s']:6.1f} s  jaxpr {m['eqns']} eqns", flush=True)
+        print(
+            f"N={n:4d} eval {m['eval_ms']:8.2f} ms  compile {m['compile_s']:6.1f} s  jaxpr {m['eqns']} eqns", flush=True
+        )
     ns = np.array([r[0] for r in rows], float)
     ts = np.array([r[1]["eval_ms"] for r in rows])
     big = ns >= 24
     slope = float(np.polyfit(np.log(ns[big]), np.log(ts[big]), 1)[0]) if big.sum() >= 2 else float("nan")
 
-    dc = ElectricField(0.3, MembraneElectrics(10.0, 50.0, 1.0, 0.0), charging="full")
-    ac = ElectricField(0.5, MembraneElectrics(1.054, 282.0, 0.6, 6.75e-7), omega=2.5 / 282.0, charging="simplified", periodic=True)
+    dc = ElectricField(0.3, MembraneElectrics(10.0, 50.0, 1.0, 0.0), charging=FullCharging())
+    ac = ElectricField(
+        0.5,
+        MembraneElectrics(1.054, 282.0, 0.6, 6.75e-7),
+        omega=2.5 / 282.0,
+        charging=SimplifiedCharging(),
+        periodic=True,
+    )
     variants = [
         ("flow, kappa_b = 0, lambda = 1", dict(kappa_b=0.0)),
         ("flow, kappa_b = 1e-3, lambda = 1 (the main job)", dict()),
@@ -137,7 +150,7 @@ def main(argv=None):
         "has no Laplace operators and no charge in its state (tested in "
         "`tests/test_electric_capsule.py`).",
     ]
-    (ROOT / "docs" / "vector_field_cost.md").write_text("\n".join(lines) + "\n")
+    (ROOT / "benchmarks" / "reports" / "vector_field_cost.md").write_text("\n".join(lines) + "\n")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -150,8 +163,8 @@ def main(argv=None):
     ax.set_ylabel("one evaluation (ms)")
     ax.legend()
     fig.tight_layout()
-    (ROOT / "docs" / "figures").mkdir(parents=True, exist_ok=True)
-    fig.savefig(ROOT / "docs" / "figures" / "vector_field_cost.png", dpi=130)
+    (ROOT / "benchmarks" / "figures").mkdir(parents=True, exist_ok=True)
+    fig.savefig(ROOT / "benchmarks" / "figures" / "vector_field_cost.png", dpi=130)
     print("\n".join(lines))
 
 

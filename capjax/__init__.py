@@ -1,4 +1,15 @@
-"""capjax: differentiable axisymmetric boundary-integral simulation of capsules and red blood cells."""
+"""capjax: differentiable axisymmetric boundary-integral simulation of capsules and red blood cells.
+
+**Importing capjax switches JAX to float64 for the whole process** (`jax_enable_x64`): the
+boundary integrals and the spectral derivatives need double precision (the single layer is
+accurate to 1e-13, the Newton polish of a steady state to 1e-10). Arrays made before the import
+stay as they were; code that needs float32 alongside capjax must ask for it explicitly
+(`jnp.asarray(x, jnp.float32)`).
+
+The public names are re-exported here (`capjax.simulate`, `capjax.Scene`, ...); the subpackages
+`geometry`, `kernels`, `membrane`, `flow`, `electrostatics`, `integrate`, `scene`, `io` and
+`theory` hold the rest.
+"""
 
 import jax as _jax
 
@@ -6,20 +17,31 @@ _jax.config.update("jax_enable_x64", True)
 
 __version__ = "0.1.0"
 
-from .capsule import Bending, CapsuleModel, State  # noqa: E402
-from .diagnostics import Snapshot, snapshot, snapshots  # noqa: E402
-from .flow.farfield import Extensional, Quiescent  # noqa: E402
-from .geometry.meridian import area, deformation, geometry, reduced_volume, volume  # noqa: E402
-from .geometry.shapes import evans_fung, from_contour, legendre_p2, sphere  # noqa: E402
-from .integrate.solve import Trajectory, simulate  # noqa: E402
-from .kernels.elliptic import ellipe, ellipk  # noqa: E402
-from .kernels.stokes import single_layer_velocity  # noqa: E402
-from .membrane.laws import ConstantTension, NeoHookean, Skalak  # noqa: E402
-from .scene import Scene  # noqa: E402
-
-__all__ = [
-    "Bending", "CapsuleModel", "ConstantTension", "Extensional", "NeoHookean", "Quiescent", "Scene",
-    "Skalak", "Snapshot", "State", "Trajectory", "area", "deformation", "ellipe", "ellipk", "evans_fung",
-    "from_contour", "geometry", "legendre_p2", "reduced_volume", "simulate", "single_layer_velocity",
-    "snapshot", "snapshots", "sphere", "volume",
-]
+from .capsule import Bending as Bending  # noqa: E402
+from .capsule import CapsuleModel as CapsuleModel  # noqa: E402
+from .capsule import State as State  # noqa: E402
+from .diagnostics import Snapshot as Snapshot  # noqa: E402
+from .diagnostics import snapshot as snapshot  # noqa: E402
+from .diagnostics import snapshots as snapshots  # noqa: E402
+from .flow.farfield import Extensional as Extensional  # noqa: E402
+from .flow.farfield import Quiescent as Quiescent  # noqa: E402
+from .geometry.meridian import area as area  # noqa: E402
+from .geometry.meridian import deformation as deformation  # noqa: E402
+from .geometry.meridian import geometry as geometry  # noqa: E402
+from .geometry.meridian import reduced_volume as reduced_volume  # noqa: E402
+from .geometry.meridian import volume as volume  # noqa: E402
+from .geometry.shapes import evans_fung as evans_fung  # noqa: E402
+from .geometry.shapes import from_contour as from_contour  # noqa: E402
+from .geometry.shapes import legendre_p2 as legendre_p2  # noqa: E402
+from .geometry.shapes import sphere as sphere  # noqa: E402
+from .integrate import SolveOptions as SolveOptions  # noqa: E402
+from .integrate import Status as Status  # noqa: E402
+from .integrate import Trajectory as Trajectory  # noqa: E402
+from .integrate import simulate as simulate  # noqa: E402
+from .kernels.elliptic import ellipe as ellipe  # noqa: E402
+from .kernels.elliptic import ellipk as ellipk  # noqa: E402
+from .kernels.stokes import single_layer_velocity as single_layer_velocity  # noqa: E402
+from .membrane.laws import ConstantTension as ConstantTension  # noqa: E402
+from .membrane.laws import NeoHookean as NeoHookean  # noqa: E402
+from .membrane.laws import Skalak as Skalak  # noqa: E402
+from .scene import Scene as Scene  # noqa: E402

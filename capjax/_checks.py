@@ -1,17 +1,25 @@
-"""Input validation that runs before anything is traced or compiled."""
+"""Input validation that runs before anything is traced or compiled.
+
+The physics modules check their own parameters (`check_range` in `__check_init__`), under the
+names they know them by; a caller with other names for them (the scene file's `table.key`)
+re-words the message with `renamed`, so that every valid range is written once."""
 
 from __future__ import annotations
 
+import contextlib
 import math
+from collections.abc import Iterator, Mapping
 
-import jax
+import jax.core
 
 
 def is_concrete(x) -> bool:
     return not isinstance(x, jax.core.Tracer)
 
 
-def check_range(name: str, value, lo: float | None = None, hi: float | None = None, *, lo_open=False, hi_open=False, unit: str = ""):
+def check_range(
+    name: str, value, lo: float | None = None, hi: float | None = None, *, lo_open=False, hi_open=False, unit: str = ""
+):
     """Raise `ValueError` naming `name`, its unit and the valid range if `value` is outside it.
 
     Traced values (inside jit/grad/vmap) are not checked here; they were checked
@@ -28,7 +36,24 @@ def check_range(name: str, value, lo: float | None = None, hi: float | None = No
     u = f" {unit}" if unit else ""
     if math.isnan(v):
         raise ValueError(f"{name}: got NaN; valid range is {rng}{u}")
-    bad = (lo is not None and (v < lo or (lo_open and v == lo))) or (hi is not None and (v > hi or (hi_open and v == hi)))
+    bad = (lo is not None and (v < lo or (lo_open and v == lo))) or (
+        hi is not None and (v > hi or (hi_open and v == hi))
+    )
     if bad or math.isinf(v):
         raise ValueError(f"{name}: got {v:g}{u}; valid range is {rng}{u}")
     return value
+
+
+@contextlib.contextmanager
+def renamed(names: Mapping[str, str]) -> Iterator[None]:
+    """Within the block, a `ValueError` whose message starts with the name `old` (followed by
+    `":"` or `" ("`) is raised again starting with `new` instead (`names[old] = new`), e.g. a
+    Module's `"kappa_b: got -1; ..."` as the scene file's `"membrane.kappa_b: got -1; ..."`."""
+    try:
+        yield
+    except ValueError as e:
+        message = str(e)
+        for old, new in names.items():
+            if message.startswith((old + ":", old + " (")):
+                raise ValueError(new + message[len(old) :]) from None
+        raise

@@ -8,8 +8,9 @@ $$\frac{d\mathbf x_j}{dt}=k_f\,\mathbf u(\mathbf x_j),\qquad
 \Delta\mathbf f=\Delta\mathbf f^{el}+\Delta\mathbf f^{b}-Ca_e\Delta\mathbf f^E,$$
 
 with the charge's rate from `electrostatics.applied.ElectricField`. Every term is
-a Python-level option: a scene without bending, field or viscosity contrast
-compiles none of it.
+a structural option (None, or a static field), never a test of a value that may be
+traced: a scene without bending, field or viscosity contrast compiles none of it
+(`viscosity_ratio=None` for matched viscosities, `flow.boundary_integral.resolve_viscosity_ratio`).
 
 For a drop (constant tension, no reference shape) the nodes move with the
 normal velocity only, $(\mathbf u\cdot\mathbf n)\mathbf n$, since the tangential surface
@@ -20,13 +21,13 @@ from __future__ import annotations
 
 import equinox as eqx
 import jax.numpy as jnp
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from ._checks import check_range
 from .electrostatics.applied import ElectricField
 from .electrostatics.charging import ChargeState
 from .electrostatics.potential import MembraneFields
-from .flow.boundary_integral import interface_velocity
+from .flow.boundary_integral import interface_velocity, resolve_viscosity_ratio
 from .flow.farfield import AbstractFarField, Quiescent
 from .geometry import spectral
 from .geometry.meridian import Geometry, geometry, volume
@@ -68,14 +69,17 @@ class Tractions(eqx.Module):
 
 
 class CapsuleModel(eqx.Module):
-    """Everything the vector field needs; build it with `CapsuleModel.create`."""
+    r"""Everything the vector field needs; build it with `CapsuleModel.create`.
+
+    `viscosity_ratio` is None for matched viscosities ($\lambda=1$: the single layer alone, no
+    double layer compiled), else $\lambda$ (a number or an array, differentiable)."""
 
     plan: QuadraturePlan
     rest: RestShape
     law: AbstractMembraneLaw
     farfield: AbstractFarField
     bending: Bending | None
-    viscosity_ratio: float | Float[Array, ""]
+    viscosity_ratio: float | Float[Array, ""] | None
     kinematic_factor: float | Float[Array, ""]
     filter_velocity: bool = eqx.field(static=True)
     electric: ElectricField | None = None
@@ -96,8 +100,11 @@ class CapsuleModel(eqx.Module):
         electric: ElectricField | None = None,
         conserve_volume: bool = False,
     ) -> "CapsuleModel":
-        check_range("viscosity_ratio lambda", viscosity_ratio, 1e-3, 1e3)
-        check_range("kinematic_factor k_f", kinematic_factor, 0.0, None, lo_open=True)
+        """The model of a capsule at rest in the shape (`rest_r`, `rest_y`). A plain
+        `viscosity_ratio` of 1 (or None) is stored as None: matched viscosities, decided here from
+        the number given, never from a traced value (a JAX array keeps the general form)."""
+        viscosity_ratio = resolve_viscosity_ratio(viscosity_ratio)
+        check_kinematic_factor(kinematic_factor)
         rest_r = jnp.asarray(rest_r, dtype=jnp.float64)
         rest_y = jnp.asarray(rest_y, dtype=jnp.float64)
         n = rest_r.shape[0] - 1
@@ -127,7 +134,7 @@ class CapsuleModel(eqx.Module):
         charge = None if self.electric is None else self.electric.initial_charge(self.n)
         return State(r=self.rest.r, y=self.rest.y, charge=charge)
 
-    def tractions(self, state: State, t=0.0) -> Tractions:
+    def tractions(self, state: State, t: ArrayLike = 0.0) -> Tractions:
         geo = geometry(state.r, state.y)
         ls, lp = traction.stretches(geo, self.rest)
         t_s, t_p = self.law.tensions(ls, lp)
@@ -161,6 +168,11 @@ class CapsuleModel(eqx.Module):
         return State(r=u[:, 0].at[0].set(0.0).at[-1].set(0.0), y=u_y, charge=tr.charge_rate)
 
 
+def check_kinematic_factor(kinematic_factor):
+    r"""The valid range of the kinematic factor $k_f$ (the nodes move with $k_f\mathbf u$): $(0,\infty)$."""
+    return check_range("kinematic_factor k_f", kinematic_factor, 0.0, None, lo_open=True)
+
+
 def remove_net_flux(geo: Geometry, u: Float[Array, "n1 2"]) -> Float[Array, "n1 2"]:
     r"""$\mathbf u-\bar u_n\mathbf n$ with $\bar u_n=\oint\mathbf u\cdot\mathbf n\,dS/A$: the velocity with no net
     flux through the membrane, so the enclosed volume is conserved exactly.
@@ -176,7 +188,7 @@ def remove_net_flux(geo: Geometry, u: Float[Array, "n1 2"]) -> Float[Array, "n1 
     (`CapsuleModel.create(..., conserve_volume=True)`): the volume drift it removes is the
     run's best a-posteriori error monitor (the `volume_lost` stop). With it, an under-resolved
     buckling membrane (C = 10 discocyte at N = 32) no longer ends in a named stop but in a
-    wrinkled shape whose only sign is its spectral tail (8e-3; docs/discocyte_c10.md)."""
+    wrinkled shape whose only sign is its spectral tail (8e-3; benchmarks/reports/discocyte_c10.md)."""
     w = 2.0 * jnp.pi * jnp.asarray(spectral.odd_integral_weights(geo.n)) * geo.r * geo.s_t
     un = u[:, 0] * geo.n_r + u[:, 1] * geo.n_y
     mean = jnp.sum(w * un) / jnp.sum(w)

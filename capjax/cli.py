@@ -1,5 +1,7 @@
-"""Command line (typer): `capjax run SCENE`, `capjax plot RESULT.nc`, `capjax info SCENE`,
-`capjax fit CONTOUR.csv`, `capjax design`.
+"""Command line (typer): `capjax run SCENE`, `capjax plot RESULT.nc`, `capjax info SCENE`, and the
+commands other installed packages register through the entry-point group `capjax.commands`
+(`inverse`: `capjax fit CONTOUR.csv`, `capjax design`; see `inverse.cli`). The core does not
+import them: each entry point is a `register(app)` function, called when this module loads.
 
 Exit codes: 0 the run reached a steady state or its end time (fit/design: converged);
 2 bad input (scene, options, files); 3 a numerical failure (the partial result is kept
@@ -9,11 +11,9 @@ so far is written; `--resume`).
 
 from __future__ import annotations
 
-import dataclasses
 import sys
-from enum import Enum
 from pathlib import Path
-from typing import List, Optional
+from typing import NoReturn, Optional
 
 import typer
 
@@ -23,7 +23,7 @@ app = typer.Typer(
     name="capjax",
     help="Axisymmetric boundary-integral simulator of elastic capsules and red blood cells in Stokes flow.",
     epilog="Exit codes: 0 steady state or end time reached; 2 bad input; 3 numerical failure (partial result "
-           "kept); 130 interrupted. Example: capjax run examples/discocyte_extensional.toml --out out",
+    "kept); 130 interrupted. Example: capjax run examples/discocyte_extensional.toml --out out",
     add_completion=False,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
@@ -32,7 +32,8 @@ app = typer.Typer(
 )
 
 
-def _fail(message: str, code: int = EXIT_BAD_INPUT):
+def fail(message: str, code: int = EXIT_BAD_INPUT) -> NoReturn:
+    """Print `capjax: error: MESSAGE` to stderr and exit with `code` (default 2, bad input)."""
     typer.echo(f"capjax: error: {message}", err=True)
     raise typer.Exit(code)
 
@@ -43,20 +44,23 @@ def _load_scene(path: Path, n: int | None = None):
     try:
         scene = Scene.from_toml(path)
         if n is not None:
-            scene = dataclasses.replace(scene, n=n)
+            scene = scene.replace(shape={"n": n})
     except ValueError as e:
-        _fail(str(e))
+        fail(str(e))
     return scene
 
 
 @app.command()
 def run(
-    scene_file: Path = typer.Argument(..., metavar="SCENE", help="scene file (TOML); see README 'Scene files'"),
+    scene_file: Path = typer.Argument(..., metavar="SCENE", help="scene file (TOML); see docs/guide/scenes.md"),
     out: Path = typer.Option(Path("out"), "--out", "-o", help="output folder: writes OUT/NAME.nc (and OUT/NAME.png)"),
     n: Optional[int] = typer.Option(None, "--n", help="override the scene's number of intervals N (even, 8..256)"),
-    progress: Optional[bool] = typer.Option(None, "--progress/--no-progress",
-                                            help="progress bar over simulated time",
-                                            show_default="on when stderr is a terminal"),
+    progress: Optional[bool] = typer.Option(
+        None,
+        "--progress/--no-progress",
+        help="progress bar over simulated time",
+        show_default="on when stderr is a terminal",
+    ),
     figure: bool = typer.Option(True, "--figure/--no-figure", help="write the shape figure OUT/NAME.png"),
     resume: bool = typer.Option(False, "--resume", help="continue the run stored in OUT/NAME.nc from its last state"),
 ):
@@ -74,20 +78,27 @@ def run(
     try:
         res = run_scene(scene, out, progress=show, resume=resume)
     except ValueError as e:  # raised before anything compiles: scene, resume checks
-        _fail(str(e))
+        fail(str(e))
     except KeyboardInterrupt:
-        typer.echo(f"interrupted; the result so far is in {out / (scene.name + '.nc')} (continue with --resume)", err=True)
-        raise typer.Exit(EXIT_INTERRUPTED)
+        typer.echo(
+            f"interrupted; the result so far is in {out / (scene.name + '.nc')} (continue with --resume)", err=True
+        )
+        raise typer.Exit(EXIT_INTERRUPTED) from None
     ds = res.dataset
     typer.echo(f"status: {res.status} -- {res.diagnosis}")
     if res.segments == 0 and resume:
         typer.echo("nothing to resume: the stored run has already finished")
-    typer.echo(f"t_final = {res.t_final:.4g} {scene.time_unit}, steps = {ds.attrs['num_steps']}, segments = {res.segments} "
-               f"(compiles {res.compiles}, after the first segment {res.compiles_after_first_segment}), "
-               f"wall = {res.wall_time_s:.1f} s")
+    typer.echo(
+        f"t_final = {res.t_final:.4g} {scene.time_unit}, steps = {ds.attrs['num_steps']}, segments = {res.segments} "
+        f"(compiles {res.compiles}, after the first segment {res.compiles_after_first_segment}), "
+        f"wall = {res.wall_time_s:.1f} s"
+    )
     last = ds.isel(time=-1)
-    typer.echo(f"D = {float(last.deformation):.5f}, area change = {float(last.area_change_percent):.3f} %, "
-               f"volume drift = {float(last.volume_drift):.2e}, error estimate = {ds.attrs['error_estimate_spectral_tail']:.1e}")
+    typer.echo(
+        f"D = {float(last.deformation):.5f}, area change = {float(last.area_change_percent):.3f} %, "
+        f"volume drift = {float(last.volume_drift):.2e}, "
+        f"error estimate = {ds.attrs['error_estimate_spectral_tail']:.1e}"
+    )
     typer.echo(f"wrote {res.path}")
     if figure:
         from .io.figures import shape_figure
@@ -101,9 +112,12 @@ def run(
 @app.command()
 def plot(
     result: Path = typer.Argument(..., metavar="RESULT.nc", help="a result file written by `capjax run`"),
-    out: Optional[Path] = typer.Option(None, "--out", "-o", help="figure file",
-                                       show_default="RESULT_summary.png next to RESULT.nc"),
-    times: Optional[str] = typer.Option(None, "--times", help="comma-separated times (in the scene's time unit, t_H or t_e) for the shapes and tensions"),
+    out: Optional[Path] = typer.Option(
+        None, "--out", "-o", help="figure file", show_default="RESULT_summary.png next to RESULT.nc"
+    ),
+    times: Optional[str] = typer.Option(
+        None, "--times", help="comma-separated times (in the scene's time unit, t_H or t_e) for the shapes and tensions"
+    ),
     shapes_only: bool = typer.Option(False, "--shapes-only", help="only the shape figure"),
 ):
     """Figures from a saved result: shapes mirrored about the axis, D and area change against
@@ -114,10 +128,14 @@ def plot(
         ds = netcdf.load(result)
         ts = None if not times else [float(x) for x in times.split(",") if x.strip()]
     except ValueError as e:
-        _fail(str(e) if "could not convert" not in str(e) else f"--times: expected numbers separated by commas, got {times!r}")
+        fail(
+            str(e)
+            if "could not convert" not in str(e)
+            else f"--times: expected numbers separated by commas, got {times!r}"
+        )
     missing = [v for v in ("r", "y", "arc_length", "deformation") if v not in ds]
     if missing:
-        _fail(f"{result}: not a capjax result (no {', '.join(missing)})")
+        fail(f"{result}: not a capjax result (no {', '.join(missing)})")
     png = out or result.with_name(result.stem + ("_shapes.png" if shapes_only else "_summary.png"))
     title = f"{result.stem}: {ds.attrs.get('status', '')}"
     (figures.shape_figure if shapes_only else figures.summary_figure)(ds, png, times=ts, title=title)
@@ -129,366 +147,29 @@ def info(scene_file: Path = typer.Argument(..., metavar="SCENE", help="scene fil
     """Print the resolved scene: nondimensional groups (given or derived from [physical]), time scales
     (electric scenes: t_e, t_H, t_cap, t_MW, 1/omega), physical inputs and scales."""
     scene = _load_scene(scene_file)
-    field = ""
-    if scene.electric:
-        kind = "DC" if scene.omega_te() == 0 else "AC"
-        mode = (f"{scene.charging} charging, periodic state and cycle-averaged traction at each shape"
-                if scene.periodic and kind == "AC" else "steady charge state at each shape" if scene.periodic
-                else f"{scene.charging} charging integrated in time")
-        field = f", {kind} electric field ({mode})"
-    typer.echo(f"scene {scene.name}: {scene.shape} (N = {scene.n}), {scene.law} membrane, {scene.flow} flow{field}")
-    if scene.description:
-        typer.echo(f"  {scene.description}")
-    typer.echo("nondimensional groups:")
-    for name, value, origin in scene.groups():
-        typer.echo(f"  {name:24s} {value:<12.6g} {origin}")
-    unit = scene.time_unit
-    why = "the membrane charge is integrated in time" if unit == "t_e" else (
-        "hydrodynamic time; the field is quasi-static" if scene.electric else "hydrodynamic time")
-    typer.echo(f"time scales (time unit {unit}: {why}):")
-    for name, value, sec in scene.time_scales():
-        v = f"{value:10.4g} {unit}" if value is not None else f"{'?':>10s} {unit}"
-        s = "" if sec is None else f"  = {sec:.4g} s"
-        typer.echo(f"  {name:46s} {v}{s}")
-    for note in scene.notes():
-        typer.echo(f"note: {note}")
-    if scene.physical is not None:
-        from .units import SCALE_UNITS
+    from .info import report
 
-        typer.echo("physical inputs:")
-        for k, v in scene.physical.inputs:
-            typer.echo(f"  {k:24s} {v}")
-        def scale(k, v):
-            u = SCALE_UNITS[k].replace("*", " ")
-            return f"{k} = {v:.4g}" + ("" if u == "1" else f" {u}")
-
-        typer.echo("scales: " + ", ".join(scale(k, v) for k, v in scene.physical.scales))
-    typer.echo(f"run: solver {scene.solver}, rtol {scene.rtol:g}, atol {scene.atol:g}, steady_tol {scene.steady_tol:g}, "
-               f"max_steps {scene.max_steps}")
+    typer.echo("\n".join(report(scene)))
 
 
 # --------------------------------------------------------------------------------------------
-# inverse problems: fit and design (the `inverse` package, imported inside the commands)
+# commands of other packages: entry points of the group "capjax.commands", each a
+# `register(app: typer.Typer)` function (`inverse` adds `capjax fit` and `capjax design`)
 
 
-class Rest(str, Enum):
-    sphere = "sphere"
-    discocyte = "discocyte"
+def _register_plugins(target: typer.Typer) -> None:
+    from importlib.metadata import entry_points
 
-
-class Flow(str, Enum):
-    extensional = "extensional"
-
-
-FLOW_PARAMETERS = ("Ca_f", "C")
-
-
-def _parse_free(free: str) -> tuple[str, ...]:
-    names = tuple(k.strip() for k in free.split(",") if k.strip())
-    bad = [k for k in names if k not in FLOW_PARAMETERS]
-    if not names or bad:
-        _fail(f"--free: expected Ca_f or Ca_f,C (comma-separated names from {', '.join(FLOW_PARAMETERS)}), got {free!r}")
-    if "Ca_f" not in names:
-        _fail(f"--free: must include Ca_f (the stiffness E_s = mu e a / Ca_f), got {free!r}")
-    return names
-
-
-def _parse_starts(starts: list[str] | None) -> list[dict[str, float]]:
-    out = []
-    for text in starts or []:
-        d = {}
-        for item in text.split(","):
-            if not item.strip():
-                continue
-            key, eq, val = item.partition("=")
-            key = key.strip()
-            try:
-                v = float(val)
-            except ValueError:
-                v = float("nan")
-            if not eq or key not in FLOW_PARAMETERS or not (v > 0 and v < float("inf")):
-                _fail(f"--start: expected NAME=VALUE pairs with NAME in {', '.join(FLOW_PARAMETERS)} and VALUE > 0 "
-                      f"(e.g. Ca_f=0.02,C=1), got {text!r}")
-            d[key] = v
-        out.append(d)
-    return out
-
-
-def _positive_or_none(name: str, v):
-    if v is not None and not (v > 0 and v < float("inf")):
-        _fail(f"{name}: must be a positive number, got {v!r}")
-    return v
-
-
-def _flow_scene(rest: Rest, n: int, viscosity_ratio: float, kappa_b: float):
-    if n < 8 or n > 128 or n % 2:
-        _fail(f"--n: the number of intervals N must be even, 8..128, got {n}")
-    _positive_or_none("--viscosity-ratio", viscosity_ratio)
-    if kappa_b < 0:
-        _fail(f"--kappa-b: must be >= 0 (0: no bending), got {kappa_b}")
-    import capjax
-    from inverse.fit import ExtensionalFlowScene
-
-    try:
-        return ExtensionalFlowScene.create(rest.value, n=n, viscosity_ratio=viscosity_ratio,
-                                           bending=capjax.Bending(kappa_b) if kappa_b > 0 else None)
-    except ValueError as e:
-        _fail(str(e))
-
-
-_REST_HELP = "rest (stress-free) shape: a sphere, or the Evans-Fung discocyte (RBC)"
-_N_HELP = "number of intervals N of the meridian (even; 12-16 suffice for D < 0.3)"
-_FREE_HELP = "parameters to optimise: Ca_f (the stiffness E_s = mu e a / Ca_f), or Ca_f,C"
-_C_HELP = "Skalak dilatation modulus C (the value when it is not free, else the start)"
-_START_HELP = "start, e.g. Ca_f=0.02,C=3 (repeat for several starts; the best is kept)"
-
-
-@app.command()
-def fit(
-    contour_file: Path = typer.Argument(..., metavar="CONTOUR.csv",
-                                        help="side-view contour(s): columns x,y (or frame,time_s,x_px,y_px, ...); "
-                                             "see docs/inverse.md 'Observations'"),
-    sigma_edge: str = typer.Option(..., "--sigma-edge", help="edge noise: standard deviation of the edge position, "
-                                                             "in um or with a unit ('20 nm')"),
-    out: Path = typer.Option(Path("fit_out"), "--out", "-o", help="output folder: OUT/STEM_fit.{json,csv,png}"),
-    units: Optional[str] = typer.Option(None, "--units", help="length unit of the file's columns, if the file "
-                                                               "does not state it (um, nm, px)"),
-    pixel_size: Optional[str] = typer.Option(None, "--pixel-size", help="pixel size (um, or '65 nm') for pixel columns"),
-    axis: str = typer.Option("major", "--axis", help="symmetry axis: major, minor, or its angle in degrees "
-                                                     "(the flow direction is best)"),
-    rest: Rest = typer.Option(Rest.sphere, "--rest", help=_REST_HELP),
-    flow: Flow = typer.Option(Flow.extensional, "--flow", help="imposed flow (uniaxial extension)"),
-    n: int = typer.Option(16, "--n", help=_N_HELP),
-    viscosity: Optional[float] = typer.Option(None, "--viscosity", help="outer viscosity mu in Pa s (with "
-                                                                        "--strain-rate: E_s and G in uN/m)"),
-    strain_rate: Optional[float] = typer.Option(None, "--strain-rate", help="strain rate e in 1/s"),
-    viscosity_ratio: float = typer.Option(1.0, "--viscosity-ratio", help="inner/outer viscosity lambda"),
-    kappa_b: float = typer.Option(0.0, "--kappa-b", help="bending rigidity kappa_b / (a^2 E_s) (0: none)"),
-    free: str = typer.Option("Ca_f", "--free", help=_FREE_HELP + " (C is poorly determined by one shape)"),
-    c: float = typer.Option(1.0, "--C", help=_C_HELP),
-    start: Optional[List[str]] = typer.Option(None, "--start", help=_START_HELP + "; default the small-deformation "
-                                                                    "estimate"),
-    figure: bool = typer.Option(True, "--figure/--no-figure", help="write the observed-vs-fitted figure"),
-    transient: bool = typer.Option(False, "--transient/--steady",
-                                   help="the frames are one cell's transient after the flow starts at t = 0 (a "
-                                        "time column is needed): fit them jointly (needs --strain-rate); default: "
-                                        "each frame is a steady shape, fitted on its own"),
-):
-    """Fit the stiffness (Ca_f, so E_s = mu e a / Ca_f; optionally C) of one cell, or of every
-    frame of a file of many cells, to observed steady side-view contours in extensional flow.
-
-    Levenberg-Marquardt on the normal distances of the observed meridian to the simulated
-    steady shape (exact derivatives by the implicit function theorem). Writes OUT/STEM_fit.json
-    (every result with standard errors, correlation, warnings and units), OUT/STEM_fit.csv (one
-    row per cell, units in the column names) and OUT/STEM_fit.png (observed against fitted
-    contour; the fitted shape from a plain forward simulation). Exit code 3 if a fit did not
-    converge (results still written).
-
-    With --transient the frames of the file are one cell's transient after the onset of the flow
-    (their times since the onset in the time column) and are fitted together
-    (`inverse.series.fit_series`: forward-mode derivative through the trajectory); a transient
-    also determines C much better than one steady shape.
-
-    Example: capjax fit examples/observed_contour_sphere_Ca0.02_C1.csv --sigma-edge 0.02
-    --viscosity 1e-3 --strain-rate 100 --out fit_out
-    """
-    import time
-    import warnings as _warnings
-
-    free_names = _parse_free(free)
-    starts = [{"C": c, **s} for s in _parse_starts(start)] or [{"C": c}]
-    _positive_or_none("--C", c)
-    _positive_or_none("--viscosity", viscosity)
-    _positive_or_none("--strain-rate", strain_rate)
-    if (viscosity is None) != (strain_rate is None):
-        _fail("--viscosity and --strain-rate: give both (for E_s and G in uN/m) or neither")
-    if transient and strain_rate is None:
-        _fail("--transient: needs --strain-rate (1/s): it sets the time scale t_H = Ca_f / e of the transient")
-    if not contour_file.is_file():
-        _fail(f"{contour_file}: no such file")
-    import capjax
-    from inverse import design, observe, report
-    from inverse import fit as fit_mod
-
-    try:
-        contours = observe.read_contours(contour_file, units=units, pixel_size=pixel_size)
+    for ep in entry_points(group="capjax.commands"):
         try:
-            ax = float(axis)
-        except ValueError:
-            ax = axis
-        try:
-            sigma = float(sigma_edge)  # a plain number: um
-        except ValueError:
-            sigma = sigma_edge  # with a unit: '20 nm'
-        with _warnings.catch_warnings(record=True) as caught:
-            _warnings.simplefilter("always")
-            observations = [observe.meridian_from_contour(k, sigma, axis=ax) for k in contours]
-    except ValueError as e:
-        _fail(str(e))
-    for w in caught:
-        typer.echo(f"warning: {w.message}", err=True)
-    scene = _flow_scene(rest, n, viscosity_ratio, kappa_b)
-    out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    options = {"sigma_edge": sigma_edge, "axis": axis, "rest": rest.value, "flow": flow.value, "n": n,
-               "viscosity_Pa_s": viscosity, "strain_rate_per_s": strain_rate, "viscosity_ratio": viscosity_ratio,
-               "kappa_b": kappa_b, "free": list(free_names), "C": c, "starts": starts, "transient": transient}
-    if transient:
-        _fit_transient(contour_file, contours, observations, scene, strain_rate, viscosity, free_names, starts,
-                       options, out, figure, t0)
-    records, rows, cells, ok_all = [], [], [], True
-    for k, (contour, obs) in enumerate(zip(contours, observations)):
-        with _warnings.catch_warnings():
-            _warnings.simplefilter("ignore")
-            res = fit_mod.fit(obs, scene, starts=starts, free=free_names, viscosity=viscosity, strain_rate=strain_rate)
-        theta = [res.values[name] for name in scene.names]
-        check = design.forward_check(scene, theta) if all(v == v for v in theta) else None
-        frame = contour.frame
-        ok_all &= bool(res.success)
-        records.append(report.cell_record(obs, res, check, frame))
-        rows.append(report.csv_row(obs, res, check, frame))
-        cells.append((contour, obs, res, check))
-        label = f"frame {frame}" if frame is not None else contour_file.name
-        typer.echo(f"[{k + 1}/{len(contours)}] {label}: " + res.summary().replace("\n", "\n  "))
-    stem = contour_file.stem
-    payload = {"capjax_version": capjax.__version__, "command": "fit", "contour_file": str(contour_file),
-               "options": options, "n_cells": len(records), "all_converged": ok_all, "wall_s": time.perf_counter() - t0,
-               "cells": records}
-    paths = [report.write_json(out / f"{stem}_fit.json", payload), report.write_csv(out / f"{stem}_fit.csv", rows)]
-    if figure:
-        paths.append(report.fit_figure(out / f"{stem}_fit.png", cells, title=f"{contour_file.name}\nfit of "
-                                       f"{', '.join(free_names)} ({rest.value}, N = {n})"))
-    for p in paths:
-        typer.echo(f"wrote {p}")
-    raise typer.Exit(EXIT_OK if ok_all else EXIT_NUMERICAL)
+            register = ep.load()
+        except Exception as e:  # a broken plugin must not take `capjax run` with it
+            typer.echo(f"capjax: warning: the commands of {ep.name!r} ({ep.value}) could not be loaded: {e}", err=True)
+            continue
+        register(target)
 
 
-def _fit_transient(contour_file, contours, observations, scene, strain_rate, viscosity, free_names, starts, options,
-                   out, figure, t0):
-    """`capjax fit --transient`: one joint fit of all frames; JSON, CSV (a row per frame) and figure."""
-    import time
-    import types
-    import warnings as _warnings
-
-    import equinox as eqx
-    import jax.numpy as jnp
-    import numpy as np
-
-    import capjax
-    from inverse import report, series
-
-    try:
-        times = [o.time_s for o in observations]
-        with _warnings.catch_warnings():
-            _warnings.simplefilter("ignore")
-            res = series.fit_series(observations, scene, strain_rate, times_s=times if None not in times else None,
-                                    starts=starts, free=free_names, viscosity=viscosity)
-    except ValueError as e:
-        _fail(str(e).replace("forcing_rate", "--strain-rate"))
-    theta = jnp.asarray([res.values[k] for k in scene.names])
-    strain = jnp.asarray(strain_rate * np.asarray(times, float))
-    r, y, ok = eqx.filter_jit(series.transient_states)(scene, theta, strain)
-    shapes = [types.SimpleNamespace(r=np.asarray(r[k]), y=np.asarray(y[k]),
-                                    deformation=float(capjax.deformation(r[k], y[k]))) if bool(ok) else None
-              for k in range(len(times))]
-    typer.echo(f"transient of {len(observations)} frames: " + res.summary().replace("\n", "\n  "))
-    rows = [report.csv_row(o, res, sh, c.frame) for o, sh, c in zip(observations, shapes, contours)]
-    frames = [report.cell_record(o, res, None, c.frame)["observation"] for o, c in zip(observations, contours)]
-    payload = {"capjax_version": capjax.__version__, "command": "fit", "contour_file": str(contour_file),
-               "options": options, "n_frames": len(frames), "all_converged": bool(res.success),
-               "wall_s": time.perf_counter() - t0, "transient": res.to_dict(), "frames": frames,
-               "fitted_D": [None if sh is None else sh.deformation for sh in shapes]}
-    stem = contour_file.stem
-    paths = [report.write_json(out / f"{stem}_fit.json", payload), report.write_csv(out / f"{stem}_fit.csv", rows)]
-    if figure:
-        cells = list(zip(contours, observations, [res] * len(frames), shapes))
-        paths.append(report.fit_figure(out / f"{stem}_fit.png", cells, title=f"{contour_file.name}\ntransient fit "
-                                       f"of {', '.join(free_names)} (N = {scene.n})"))
-    for p in paths:
-        typer.echo(f"wrote {p}")
-    raise typer.Exit(EXIT_OK if res.success else EXIT_NUMERICAL)
-
-
-@app.command()
-def design(
-    target_deformation: Optional[float] = typer.Option(None, "--target-deformation",
-                                                       help="design for this steady Taylor deformation D"),
-    max_tension_mN_per_m: Optional[float] = typer.Option(
-        None, "--max-tension-mN-per-m", help="design the softest membrane whose maximum tension stays below this "
-                                             "(mN/m; RBC lysis ~10); needs --viscosity, --strain-rate, --radius-um"),
-    out: Path = typer.Option(Path("design_out"), "--out", "-o", help="output folder: OUT/design.json"),
-    rest: Rest = typer.Option(Rest.sphere, "--rest", help=_REST_HELP),
-    flow: Flow = typer.Option(Flow.extensional, "--flow", help="imposed flow (uniaxial extension)"),
-    n: int = typer.Option(16, "--n", help=_N_HELP),
-    viscosity: Optional[float] = typer.Option(None, "--viscosity", help="outer viscosity mu in Pa s"),
-    strain_rate: Optional[float] = typer.Option(None, "--strain-rate", help="strain rate e in 1/s"),
-    radius_um: Optional[float] = typer.Option(None, "--radius-um", help="equivalent radius a in um"),
-    viscosity_ratio: float = typer.Option(1.0, "--viscosity-ratio", help="inner/outer viscosity lambda"),
-    kappa_b: float = typer.Option(0.0, "--kappa-b", help="bending rigidity kappa_b / (a^2 E_s) (0: none)"),
-    free: str = typer.Option("Ca_f", "--free", help=_FREE_HELP),
-    c: float = typer.Option(1.0, "--C", help=_C_HELP),
-    start: Optional[str] = typer.Option(None, "--start", help="start, e.g. Ca_f=0.01 (default: small-deformation "
-                                                              "estimate, or Ca_f = 0.01 for a tension limit)"),
-    check: bool = typer.Option(True, "--check/--no-check", help="forward check: a plain simulation at the design"),
-):
-    """Choose the stiffness E_s (via Ca_f = mu e a / E_s; optionally C) by gradient so that a capsule
-    in extensional flow reaches a target steady deformation, or keeps its maximum membrane
-    tension below a limit (the smallest such E_s).
-
-    Levenberg-Marquardt on log Ca_f with the exact derivative of the steady state; then a
-    forward check (a plain simulation at the design, no Newton polish) reports its D and
-    tension against the target. Writes OUT/design.json (values nondimensional and, given
-    --viscosity, --strain-rate and --radius-um, in uN/m and mN/m). Exit code 3 if the design
-    did not converge or the forward check found no steady state.
-
-    Example: capjax design --target-deformation 0.1 --viscosity 1e-3 --strain-rate 100
-    --radius-um 4 --out design_out
-    """
-    if (target_deformation is None) == (max_tension_mN_per_m is None):
-        _fail("give exactly one of --target-deformation D and --max-tension-mN-per-m T")
-    free_names = _parse_free(free)
-    starts = _parse_starts([start] if start else None)
-    _positive_or_none("--C", c)
-    phys = {"--viscosity": _positive_or_none("--viscosity", viscosity),
-            "--strain-rate": _positive_or_none("--strain-rate", strain_rate),
-            "--radius-um": _positive_or_none("--radius-um", radius_um)}
-    given = [k for k, v in phys.items() if v is not None]
-    if given and len(given) < 3:
-        _fail(f"{', '.join(k for k in phys if k not in given)}: needed with {', '.join(given)} (physical units need "
-              "all three of --viscosity, --strain-rate, --radius-um)")
-    if max_tension_mN_per_m is not None and not given:
-        _fail("--max-tension-mN-per-m: needs --viscosity (Pa s), --strain-rate (1/s) and --radius-um (um): the "
-              "tension scale mu e a of the flow")
-    import capjax
-    from inverse import design as dz
-
-    scene = _flow_scene(rest, n, viscosity_ratio, kappa_b)
-    cond = dz.FlowConditions(viscosity, strain_rate, radius_um) if given else None
-    st = {"C": c, **(starts[0] if starts else {})}
-    try:
-        if target_deformation is not None:
-            res = dz.design_for_deformation(scene, target_deformation, free=free_names, start=st, conditions=cond,
-                                            check=check)
-        else:
-            res = dz.design_for_max_tension(scene, max_tension_mN_per_m * 1e-3, conditions=cond, free=free_names,
-                                            start=st, check=check)
-    except ValueError as e:
-        _fail(str(e).replace("limit: ", "--max-tension-mN-per-m: ").replace("target_D: ", "--target-deformation: "))
-    out.mkdir(parents=True, exist_ok=True)
-    payload = {"capjax_version": capjax.__version__, "command": "design",
-               "options": {"target_deformation": target_deformation, "max_tension_mN_per_m": max_tension_mN_per_m,
-                           "rest": rest.value, "flow": flow.value, "n": n, "viscosity_Pa_s": viscosity,
-                           "strain_rate_per_s": strain_rate, "radius_um": radius_um,
-                           "viscosity_ratio": viscosity_ratio, "kappa_b": kappa_b, "free": list(free_names),
-                           "C": c, "start": st},
-               **res.to_dict()}
-    from inverse.report import write_json
-
-    p = write_json(out / "design.json", payload)
-    typer.echo(res.summary())
-    typer.echo(f"wrote {p}")
-    good = res.success and (res.forward_check is None or res.forward_check.status == "steady_state")
-    raise typer.Exit(EXIT_OK if good else EXIT_NUMERICAL)
+_register_plugins(app)
 
 
 def main(argv=None) -> int:

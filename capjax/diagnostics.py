@@ -5,7 +5,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from .capsule import CapsuleModel, State
 from .flow.pressure import capsule_pressure
@@ -35,7 +35,7 @@ class Snapshot(eqx.Module):
     normal_field_out: Float[Array, " n1"] | None = None
 
 
-def snapshot(model: CapsuleModel, state: State, t=0.0) -> Snapshot:
+def snapshot(model: CapsuleModel, state: State, t: ArrayLike = 0.0) -> Snapshot:
     """Diagnostics of one state. `spectral_tail` estimates the relative
     discretisation error from the decay of the shape's spectral coefficients.
     `pressure_in`/`pressure_out` are the fluid pressures just inside and just outside
@@ -55,9 +55,14 @@ def snapshot(model: CapsuleModel, state: State, t=0.0) -> Snapshot:
     electric = {}
     if tr.fields is not None:
         f = tr.fields
-        electric = {k: jnp.abs(v) if jnp.iscomplexobj(v) else v for k, v in (
-            ("transmembrane_potential", f.transmembrane_potential), ("normal_field_in", f.normal_field_in),
-            ("normal_field_out", f.normal_field_out))}
+        electric = {
+            k: jnp.abs(v) if jnp.iscomplexobj(v) else v
+            for k, v in (
+                ("transmembrane_potential", f.transmembrane_potential),
+                ("normal_field_in", f.normal_field_in),
+                ("normal_field_out", f.normal_field_out),
+            )
+        }
     return Snapshot(
         r=state.r,
         y=state.y,

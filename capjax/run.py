@@ -34,23 +34,16 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import xarray as xr
 
 from . import __version__
 from .capsule import CapsuleModel, State
 from .diagnostics import snapshot
-from .integrate import events
-from .integrate.solve import STAGES, Trajectory, solve_with_events
+from .integrate.options import SolveOptions
+from .integrate.solve import Trajectory, solve_with_events
+from .integrate.status import Status, stack_mask
 from .io import netcdf
 from .scene import RESUMABLE_CHANGES, Scene
-
-RUNNING = "running"
-INTERRUPTED = "interrupted"
-DIAGNOSIS = {
-    **events.DIAGNOSIS,
-    RUNNING: "the run was in progress when this file was written (continue it with `capjax run --resume`)",
-    INTERRUPTED: "the run was interrupted; the file holds every segment completed (continue it with `capjax run --resume`)",
-}
-SUCCESS = ("steady_state", "end_time")
 
 
 class Segment(eqx.Module):
@@ -59,28 +52,25 @@ class Segment(eqx.Module):
     state: State
     t: jax.Array
     event_mask: jax.Array
-    max_steps_reached: jax.Array
-    failed: jax.Array
+    result: diffrax.RESULTS
     num_steps: jax.Array
 
 
-def integrate_segment(model: CapsuleModel, state: State, t0, t1, dt0, *, solver: str = "tsit5", rtol: float = 1e-6,
-                      atol: float = 1e-8, dt: float | None = None, max_steps: int = 20000, steady_tol: float = 1e-5,
-                      pole_gap: float = 0.05, spacing_ratio: float = 0.05,
-                      volume_limit: float = events.VOLUME_LIMIT) -> Segment:
+def integrate_segment(model: CapsuleModel, state: State, t0, t1, dt0, options: SolveOptions) -> Segment:
     """Integrate from `state` at `t0` to `t1` (or the first event), first trying the step
-    `dt0` (adaptive solvers; Euler steps by the fixed `dt`). Jit it with the options static
-    and `t0, t1, dt0` as arrays: one compile serves every segment."""
-    sol = solve_with_events(model, state, t0, t1, dt if solver == "euler" else dt0, diffrax.SaveAt(t1=True),
-                            solver=solver, rtol=rtol, atol=atol, max_steps=max_steps, steady_tol=steady_tol,
-                            pole_gap=pole_gap, spacing_ratio=spacing_ratio, volume_limit=volume_limit)
+    `dt0` (an adaptive solver; a fixed-step one steps by `options.dt0`). Jit it with the options
+    static and `t0, t1, dt0` as arrays: one compile serves every segment."""
+    sol = solve_with_events(
+        model, state, t0, t1, dt0 if options.adaptive else options.dt0, diffrax.SaveAt(t1=True), options
+    )
+    # SaveAt(t1=True) saves the end state and diffrax.Event gives a mask: neither is None
+    assert sol.ts is not None and sol.ys is not None and sol.event_mask is not None
     final = jax.tree.map(lambda a: a[-1], sol.ys)
     return Segment(
         state=final,
         t=sol.ts[-1],
-        event_mask=jnp.stack([jnp.asarray(m) for m in sol.event_mask]),
-        max_steps_reached=sol.result == diffrax.RESULTS.max_steps_reached,
-        failed=(sol.result != diffrax.RESULTS.successful) & (sol.result != diffrax.RESULTS.event_occurred),
+        event_mask=stack_mask(sol.event_mask),
+        result=sol.result,
         num_steps=sol.stats["num_steps"],
     )
 
@@ -89,16 +79,9 @@ _integrate_segment = eqx.filter_jit(integrate_segment)
 _snapshot = eqx.filter_jit(snapshot)
 
 
-def segment_status(seg: Segment) -> str | None:
+def segment_status(seg: Segment) -> Status | None:
     """The stopping reason of a segment, or None if it reached its end time normally."""
-    mask = np.asarray(seg.event_mask)
-    if mask.any():
-        return events.REASONS[int(np.argmax(mask))]
-    if bool(seg.max_steps_reached):
-        return "max_steps"
-    if bool(seg.failed):
-        return "solver_failure"
-    return None
+    return Status.decode(seg.event_mask, seg.result, finished=False)
 
 
 def first_step(rec: "_Record", t0: float, t1: float) -> float:
@@ -112,9 +95,9 @@ def first_step(rec: "_Record", t0: float, t1: float) -> float:
 
 def boundaries(scene: Scene) -> np.ndarray:
     """Segment ends: the save times, then t_end if it is not one of them."""
-    ts = scene.save_times()
-    if ts.size == 0 or not math.isclose(ts[-1], scene.t_end, rel_tol=1e-12, abs_tol=1e-12):
-        ts = np.append(ts, scene.t_end)
+    ts = scene.run.save_times()
+    if ts.size == 0 or not math.isclose(ts[-1], scene.run.t_end, rel_tol=1e-12, abs_tol=1e-12):
+        ts = np.append(ts, scene.run.t_end)
     return ts
 
 
@@ -127,10 +110,10 @@ class CompileCounter:
         self.count = 0
         self.seconds = 0.0
 
-    def _listen(self, event, duration, **kw):
+    def _listen(self, event, duration_secs, **kw):
         if event == self.EVENT:
             self.count += 1
-            self.seconds += duration
+            self.seconds += duration_secs
 
     def __enter__(self):
         jax.monitoring.register_event_duration_secs_listener(self._listen)
@@ -167,15 +150,20 @@ class _Record:
         return np.asarray(self.cols[name])
 
     def dataset(self, attrs, scales):
-        return netcdf.from_columns(np.asarray(self.times), {k: np.stack(v) for k, v in self.cols.items()}, attrs, scales,
-                                   scene_time_unit(attrs))
+        return netcdf.from_columns(
+            np.asarray(self.times),
+            {k: np.stack(v) for k, v in self.cols.items()},
+            attrs,
+            scales,
+            scene_time_unit(attrs),
+        )
 
 
 @dataclasses.dataclass
 class RunResult:
-    status: str
+    status: Status
     diagnosis: str
-    dataset: object  # xarray.Dataset
+    dataset: xr.Dataset
     path: Path | None
     state_final: State
     t_final: float
@@ -187,35 +175,41 @@ class RunResult:
 
     @property
     def ok(self) -> bool:
-        return self.status in SUCCESS
+        return self.status.ok
 
     @property
     def trajectory(self) -> Trajectory:
         """The saved snapshots as a `Trajectory` (ts, states, final state, stopping reason)."""
         ds = self.dataset
         states = State(r=jnp.asarray(ds["r"].values), y=jnp.asarray(ds["y"].values))
-        mask = np.array([self.status == r for r in events.REASONS])
-        result = {"max_steps": diffrax.RESULTS.max_steps_reached}.get(self.status, diffrax.RESULTS.successful)
-        if self.status == "solver_failure":
-            result = diffrax.RESULTS.nonlinear_divergence
         steps = int(ds.attrs["num_steps"])
-        return Trajectory(ts=jnp.asarray(ds["time"].values), states=states, t_final=jnp.asarray(self.t_final),
-                          state_final=self.state_final, event_mask=jnp.asarray(mask), result=result,
-                          num_steps=jnp.asarray(steps), num_evaluations=jnp.asarray(int(ds.attrs["num_vector_field_evaluations"])))
+        return Trajectory(
+            ts=jnp.asarray(ds["time"].values),
+            states=states,
+            t_final=jnp.asarray(self.t_final),
+            state_final=self.state_final,
+            event_mask=jnp.asarray(self.status.event_mask()),
+            # equinox's Enumeration reads as enum.Enum to pyright: members inherited from optimistix's RESULTS
+            result=self.status.diffrax_result(),  # pyright: ignore[reportArgumentType]
+            num_steps=jnp.asarray(steps),
+            num_evaluations=jnp.asarray(int(ds.attrs["num_vector_field_evaluations"])),
+        )
 
 
 def output_path(scene: Scene, out) -> Path:
     return Path(out) / f"{scene.name}.nc"
 
 
-def check_resumable(scene: Scene, ds) -> tuple[State, float, str]:
+def check_resumable(scene: Scene, ds) -> tuple[State, float, Status]:
     """Validate that `ds` (a capjax result) can be continued with `scene`; return (state, t, status)."""
     stored = Scene.from_resolved(netcdf.scene_of(ds))
     diff = scene.differences(stored, ignore=RESUMABLE_CHANGES)
     if diff:
-        raise ValueError(f"--resume: the scene differs from the one in the result file in {', '.join(diff)} "
-                         f"(only {', '.join(RESUMABLE_CHANGES)} may change); run without --resume to start afresh")
-    status = str(ds.attrs.get("status", RUNNING))
+        raise ValueError(
+            f"--resume: the scene differs from the one in the result file in {', '.join(diff)} "
+            f"(only {', '.join(RESUMABLE_CHANGES)} may change); run without --resume to start afresh"
+        )
+    status = Status(str(ds.attrs.get("status", Status.running)))
     state = netcdf.read_state(ds, State)
     if not (np.all(np.isfinite(state.r)) and np.all(np.isfinite(state.y))):
         raise ValueError("--resume: the last stored state is not finite")
@@ -259,10 +253,13 @@ def run_scene(
         prev_evals = int(old.attrs.get("num_vector_field_evaluations", 0))
         prev_segments = int(old.attrs.get("segments", 0))
         rec = _Record(*netcdf.columns(old))
-        finished = old_status not in (RUNNING, INTERRUPTED, "end_time", "max_steps")
-        if finished or t_start >= scene.t_end * (1 - 1e-12) or (old_status == "max_steps" and prev_steps >= scene.max_steps):
-            return RunResult(old_status, DIAGNOSIS.get(old_status, str(old.attrs.get("diagnosis", ""))), old, path,
-                             state, t_start, 0, 0, 0, prev_wall)
+        finished = old_status not in (Status.running, Status.interrupted, Status.end_time, Status.max_steps)
+        if (
+            finished
+            or t_start >= scene.run.t_end * (1 - 1e-12)
+            or (old_status == "max_steps" and prev_steps >= scene.run.max_steps)
+        ):
+            return RunResult(old_status, old_status.message, old, path, state, t_start, 0, 0, 0, prev_wall)
         todo = times[times > t_start * (1 + 1e-12) + 1e-12]
     else:
         state = model.initial_state()
@@ -271,11 +268,10 @@ def run_scene(
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
     scales = None if scene.physical is None else dict(scene.physical.scales)
-    opts = dict(solver=scene.solver, rtol=scene.rtol, atol=scene.atol, dt=scene.dt, max_steps=scene.max_steps,
-                steady_tol=scene.steady_tol, volume_limit=scene.volume_limit)
-    stages = STAGES[scene.solver]
+    options = scene.run.solve_options()
+    stages = options.stages
 
-    status, steps, evals, k = RUNNING, prev_steps, prev_evals, 0
+    status, steps, evals, k = Status.running, prev_steps, prev_evals, 0
     wall0 = time.perf_counter()
     wall = lambda: prev_wall + time.perf_counter() - wall0  # noqa: E731
     t_now = t_start
@@ -284,30 +280,31 @@ def run_scene(
     first_seg_compiles = 0
 
     def attrs():
+        assert rec is not None  # called only once the record exists
         tail = rec.column("spectral_tail")[-1] if rec.times else float("nan")
         return {
             "capjax_version": __version__,
             "scene": scene.to_json(),
             "time_unit": scene.time_unit,
-            "status": status,
-            "diagnosis": DIAGNOSIS[status],
+            "status": status.value,
+            "diagnosis": status.message,
             "t_final": t_now,
             "num_steps": steps,
             "num_vector_field_evaluations": evals,
             "evaluations_note": f"nominal: ({stages} stages + 1 steady-state check) per step, +2 per segment "
-                                "(first stage and event check at the segment start)",
+            "(first stage and event check at the segment start)",
             "segments": prev_segments + k,
             "compiles": cc.count,
             "compile_time_s": cc.seconds,
             "compiles_note": "XLA compilations during this session's integration loop: the snapshot and the "
-                             "segment function (plus two scalar ops diffrax evaluates while tracing) when "
-                             "nothing was cached, none after the first segment",
+            "segment function (plus two scalar ops diffrax evaluates while tracing) when "
+            "nothing was cached, none after the first segment",
             "wall_time_s": wall(),
             "error_estimate_spectral_tail": float(tail),
-            "rtol": scene.rtol,
-            "atol": scene.atol,
+            "rtol": scene.run.rtol,
+            "atol": scene.run.atol,
             "output_design": "rewritten atomically (temporary file + rename) after segments, keeping output "
-                             f"below {io_fraction:.0%} of the wall time; resume with `capjax run SCENE --out DIR --resume`",
+            f"below {io_fraction:.0%} of the wall time; resume with `capjax run SCENE --out DIR --resume`",
         }
 
     def flush(force=False):
@@ -315,6 +312,7 @@ def run_scene(
         since = time.perf_counter() - last_write
         if path is None or (not force and since < max(write_every_s, write_cost / io_fraction)):
             return
+        assert rec is not None  # flushed only once the record exists
         t = time.perf_counter()
         netcdf.write(rec.dataset(attrs(), scales), path)
         last_write = time.perf_counter()
@@ -330,19 +328,23 @@ def run_scene(
                 flush(force=True)
             for t1 in todo:
                 dt0 = first_step(rec, t_now, t1)
-                seg = jax.block_until_ready(_integrate_segment(model, state, _scalar(t_now), _scalar(t1), _scalar(dt0), **opts))
+                seg = jax.block_until_ready(
+                    _integrate_segment(model, state, _scalar(t_now), _scalar(t1), _scalar(dt0), options)
+                )
                 k += 1
                 n = int(seg.num_steps)
                 steps += n
                 evals += n * (stages + 1) + 2
                 reason = segment_status(seg)
-                if reason is None and steps >= scene.max_steps and t1 < times[-1]:
-                    reason = "max_steps"
+                if reason is None and steps >= scene.run.max_steps and t1 < times[-1]:
+                    reason = Status.max_steps
                 new = _host(seg.state)
                 t_seg = float(seg.t) if np.isfinite(float(seg.t)) else t_now
                 if np.all(np.isfinite(new.r)) and np.all(np.isfinite(new.y)) and t_seg > t_now:
                     state, t_now = new, t_seg
-                    rec.append(t_now, _host(_snapshot(model, state, _scalar(t_now))), state, segment_steps=n, wall_time=wall())
+                    rec.append(
+                        t_now, _host(_snapshot(model, state, _scalar(t_now))), state, segment_steps=n, wall_time=wall()
+                    )
                 if k == 1:
                     first_seg_compiles = cc.count
                 if bar is not None:
@@ -355,18 +357,30 @@ def run_scene(
                 if on_segment is not None:
                     on_segment(k, t_now)
             else:
-                status = "end_time"
+                status = Status.end_time
         except BaseException:
-            status = INTERRUPTED
+            status = Status.interrupted
             raise
         finally:
             if bar is not None:
                 bar.close()
             if rec is not None and rec.times:
                 flush(force=True)
+    assert rec is not None  # made before the first segment (or loaded on resume)
     ds = rec.dataset(attrs(), scales)
-    return RunResult(status, DIAGNOSIS[status], ds, path, state, t_now, k, cc.count,
-                     cc.count - first_seg_compiles if k else 0, wall(), cc.seconds)
+    return RunResult(
+        status,
+        status.message,
+        ds,
+        path,
+        state,
+        t_now,
+        k,
+        cc.count,
+        cc.count - first_seg_compiles if k else 0,
+        wall(),
+        cc.seconds,
+    )
 
 
 def _scalar(t) -> np.ndarray:
@@ -381,6 +395,11 @@ def _host(tree):
 def _progress_bar(scene: Scene, t_start: float):
     from tqdm.auto import tqdm
 
-    return tqdm(total=scene.t_end, initial=t_start, unit=scene.time_unit, desc=scene.name, file=sys.stderr,
-                bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.4g}/{total:.4g} [{elapsed}<{remaining}{postfix}]")
-
+    return tqdm(
+        total=scene.run.t_end,
+        initial=t_start,
+        unit=scene.time_unit,
+        desc=scene.name,
+        file=sys.stderr,
+        bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.4g}/{total:.4g} [{elapsed}<{remaining}{postfix}]",
+    )

@@ -34,6 +34,10 @@ feeds, e.g.::
 
 (pint treats the radian as dimensionless, so "1 kHz" and "1 rad/s" are both 1/s: a
 frequency in rad/s given as `frequency`, or one in Hz given as `angular_frequency`, is refused.)
+
+`parse_length` reads a length given as a number or a string "value unit" (pixel sizes and edge
+noise of observed contours, `inverse.observe`). `EPS0` is the one vacuum permittivity of capjax and
+inverse (scipy's CODATA value).
 """
 
 from __future__ import annotations
@@ -44,7 +48,7 @@ import math
 import re
 from collections.abc import Callable
 
-from scipy.constants import epsilon_0 as EPS0  # F/m (CODATA 2022 via scipy)
+from scipy.constants import epsilon_0 as EPS0  # F/m (CODATA 2022 via scipy): the one vacuum permittivity
 
 from ._checks import check_range
 
@@ -71,35 +75,77 @@ class Quantity:
 
 QUANTITIES: dict[str, Quantity] = {
     "radius": Quantity("um", 1e-3, 1e6, "equivalent-sphere radius a (the length unit)", "m"),
-    "young_modulus": Quantity("uN/m", 1e-9, 1e9, "membrane surface Young modulus E_s = 2G(1+2C)/(1+C) (the tension unit)", "N/m"),
-    "shear_modulus": Quantity("uN/m", 1e-9, 1e9, "membrane shear modulus G; E_s follows from the law (Skalak: 2G(1+2C)/(1+C), neo-Hookean: 3G)", "N/m"),
+    "young_modulus": Quantity(
+        "uN/m", 1e-9, 1e9, "membrane surface Young modulus E_s = 2G(1+2C)/(1+C) (the tension unit)", "N/m"
+    ),
+    "shear_modulus": Quantity(
+        "uN/m",
+        1e-9,
+        1e9,
+        "membrane shear modulus G; E_s follows from the law (Skalak: 2G(1+2C)/(1+C), neo-Hookean: 3G)",
+        "N/m",
+    ),
     "surface_tension": Quantity("mN/m", 1e-9, 1e6, "interfacial tension of a drop (its tension unit)", "N/m"),
     "viscosity_out": Quantity("mPa*s", 1e-6, 1e12, "viscosity mu of the suspending fluid", "Pa*s"),
     "viscosity_in": Quantity("mPa*s", 1e-6, 1e12, "viscosity of the internal fluid (lambda = mu_in / mu_out)", "Pa*s"),
-    "strain_rate": Quantity("1/s", -1e9, 1e9, "extensional strain rate G of u = G diag(2,-1,-1) x (negative: biaxial compression)", "1/s"),
+    "strain_rate": Quantity(
+        "1/s", -1e9, 1e9, "extensional strain rate G of u = G diag(2,-1,-1) x (negative: biaxial compression)", "1/s"
+    ),
     "bending_modulus": Quantity("J", 0.0, 1e-12, "Helfrich bending rigidity kappa_b", "J"),
     "spontaneous_curvature": Quantity("1/um", -1e6, 1e6, "spontaneous curvature c0", "1/m"),
     "duration": Quantity("s", 0.0, 1e9, "simulated time (sets run.t_end = duration / t_H)", "s"),
-    "save_interval": Quantity("s", 0.0, 1e9, "time between saved snapshots (sets run.save_every = interval / time unit)", "s"),
+    "save_interval": Quantity(
+        "s", 0.0, 1e9, "time between saved snapshots (sets run.save_every = interval / time unit)", "s"
+    ),
     # electric scenes
-    "permittivity_out": Quantity("", 1.0, 1e4, "relative permittivity (dielectric constant) eps_e of the suspending fluid"),
-    "permittivity_in": Quantity("", 1.0, 1e4, "relative permittivity (dielectric constant) eps_i of the internal fluid"),
+    "permittivity_out": Quantity(
+        "", 1.0, 1e4, "relative permittivity (dielectric constant) eps_e of the suspending fluid"
+    ),
+    "permittivity_in": Quantity(
+        "", 1.0, 1e4, "relative permittivity (dielectric constant) eps_i of the internal fluid"
+    ),
     "conductivity_out": Quantity("S/m", 1e-12, 1e4, "electrical conductivity sigma_e of the suspending fluid", "S/m"),
     "conductivity_in": Quantity("S/m", 1e-12, 1e4, "electrical conductivity sigma_i of the internal fluid", "S/m"),
-    "membrane_capacitance": Quantity("F/m^2", 1e-6, 10.0, "membrane capacitance per area C_m (1 uF/cm^2 = 0.01 F/m^2)", "F/m^2"),
+    "membrane_capacitance": Quantity(
+        "F/m^2", 1e-6, 10.0, "membrane capacitance per area C_m (1 uF/cm^2 = 0.01 F/m^2)", "F/m^2"
+    ),
     "membrane_conductance": Quantity("S/m^2", 0.0, 1e9, "membrane conductance per area G_m", "S/m^2"),
-    "field_strength": Quantity("kV/cm", 0.0, 1e3, "amplitude E0 of the applied field (DC: E0; AC: E0 cos(omega t))", "V/m"),
-    "frequency": Quantity("Hz", 0.0, 1e13, "AC frequency f in cycles per second (omega = 2 pi f); for rad/s use angular_frequency", "1/s"),
-    "angular_frequency": Quantity("rad/s", 0.0, 1e14, "AC angular frequency omega in rad/s (omega = 2 pi f); for Hz use frequency", "1/s"),
+    "field_strength": Quantity(
+        "kV/cm", 0.0, 1e3, "amplitude E0 of the applied field (DC: E0; AC: E0 cos(omega t))", "V/m"
+    ),
+    "frequency": Quantity(
+        "Hz", 0.0, 1e13, "AC frequency f in cycles per second (omega = 2 pi f); for rad/s use angular_frequency", "1/s"
+    ),
+    "angular_frequency": Quantity(
+        "rad/s", 0.0, 1e14, "AC angular frequency omega in rad/s (omega = 2 pi f); for Hz use frequency", "1/s"
+    ),
 }
 
 # frequency keys: the unit spelling they refuse (pint makes rad/s and Hz the same dimension)
 _FREQUENCY_REFUSES = {"frequency": ("radian", "angular_frequency"), "angular_frequency": ("hertz", "frequency")}
 # the keys that make a scene electric
-ELECTRIC_KEYS = ("permittivity_out", "permittivity_in", "conductivity_out", "conductivity_in", "membrane_capacitance",
-                 "membrane_conductance", "field_strength", "frequency", "angular_frequency")
+ELECTRIC_KEYS = (
+    "permittivity_out",
+    "permittivity_in",
+    "conductivity_out",
+    "conductivity_in",
+    "membrane_capacitance",
+    "membrane_conductance",
+    "field_strength",
+    "frequency",
+    "angular_frequency",
+)
 # scale -> SI unit
-SCALE_UNITS = {"a": "m", "E_s": "N/m", "mu": "Pa*s", "t_H": "s", "t_e": "s", "E_0": "V/m", "eps_e": "1", "sigma_e": "S/m"}
+SCALE_UNITS = {
+    "a": "m",
+    "E_s": "N/m",
+    "mu": "Pa*s",
+    "t_H": "s",
+    "t_e": "s",
+    "E_0": "V/m",
+    "eps_e": "1",
+    "sigma_e": "S/m",
+}
 
 # the keys that can set the tension unit, by membrane law
 _TENSION_KEYS = ("young_modulus", "shear_modulus", "surface_tension")
@@ -118,34 +164,113 @@ class Group:
 
 
 GROUPS: tuple[Group, ...] = (
-    Group("Ca_f", "flow", "strain_rate", ("mu", "a", "strain_rate", "E_s"), "mu_out a strain_rate / E_s",
-          lambda v: v["mu"] * v["a"] * v["strain_rate"] / v["E_s"]),
-    Group("kappa_b", "membrane", "bending_modulus", ("bending_modulus", "a", "E_s"), "kappa_b / (a^2 E_s)",
-          lambda v: v["bending_modulus"] / (v["a"] ** 2 * v["E_s"])),
-    Group("c0", "membrane", "spontaneous_curvature", ("spontaneous_curvature", "a"), "c0 a",
-          lambda v: v["spontaneous_curvature"] * v["a"]),
-    Group("viscosity_ratio", "flow", "viscosity_in", ("viscosity_in", "mu"), "mu_in / mu_out",
-          lambda v: v["viscosity_in"] / v["mu"]),
+    Group(
+        "Ca_f",
+        "flow",
+        "strain_rate",
+        ("mu", "a", "strain_rate", "E_s"),
+        "mu_out a strain_rate / E_s",
+        lambda v: v["mu"] * v["a"] * v["strain_rate"] / v["E_s"],
+    ),
+    Group(
+        "kappa_b",
+        "membrane",
+        "bending_modulus",
+        ("bending_modulus", "a", "E_s"),
+        "kappa_b / (a^2 E_s)",
+        lambda v: v["bending_modulus"] / (v["a"] ** 2 * v["E_s"]),
+    ),
+    Group(
+        "c0",
+        "membrane",
+        "spontaneous_curvature",
+        ("spontaneous_curvature", "a"),
+        "c0 a",
+        lambda v: v["spontaneous_curvature"] * v["a"],
+    ),
+    Group(
+        "viscosity_ratio",
+        "flow",
+        "viscosity_in",
+        ("viscosity_in", "mu"),
+        "mu_in / mu_out",
+        lambda v: v["viscosity_in"] / v["mu"],
+    ),
     Group("t_end", "run", "duration", ("duration", "T"), "duration / {T}", lambda v: v["duration"] / v["T"]),
-    Group("save_every", "run", "save_interval", ("save_interval", "T"), "save_interval / {T}",
-          lambda v: v["save_interval"] / v["T"]),
+    Group(
+        "save_every",
+        "run",
+        "save_interval",
+        ("save_interval", "T"),
+        "save_interval / {T}",
+        lambda v: v["save_interval"] / v["T"],
+    ),
     # electric
-    Group("Ca_e", "electric", "field_strength", ("eps_e", "a", "E_0", "E_s"), "eps_e eps0 a E0^2 / E_s",
-          lambda v: v["eps_e"] * EPS0 * v["a"] * v["E_0"] ** 2 / v["E_s"]),
-    Group("sigma_r", "electric", "conductivity_in", ("conductivity_in", "sigma_e"), "sigma_i / sigma_e",
-          lambda v: v["conductivity_in"] / v["sigma_e"]),
-    Group("eps_r", "electric", "permittivity_in", ("permittivity_in", "eps_e"), "eps_i / eps_e",
-          lambda v: v["permittivity_in"] / v["eps_e"]),
-    Group("Cm", "electric", "membrane_capacitance", ("membrane_capacitance", "a", "eps_e"), "a C_m / (eps_e eps0)",
-          lambda v: v["a"] * v["membrane_capacitance"] / (v["eps_e"] * EPS0)),
-    Group("Gm", "electric", "membrane_conductance", ("membrane_conductance", "a", "sigma_e"), "a G_m / sigma_e",
-          lambda v: v["a"] * v["membrane_conductance"] / v["sigma_e"]),
-    Group("t_H", "electric", "conductivity_out", ("t_H", "t_e"), "(mu_out a / E_s) / (eps_e eps0 / sigma_e)",
-          lambda v: v["t_H"] / v["t_e"], optional_in_t_H=True),
-    Group("omega", "electric", "frequency", ("frequency", "t_e"), "2 pi f eps_e eps0 / sigma_e",
-          lambda v: 2.0 * math.pi * v["frequency"] * v["t_e"]),
-    Group("omega", "electric", "angular_frequency", ("angular_frequency", "t_e"), "omega eps_e eps0 / sigma_e",
-          lambda v: v["angular_frequency"] * v["t_e"]),
+    Group(
+        "Ca_e",
+        "electric",
+        "field_strength",
+        ("eps_e", "a", "E_0", "E_s"),
+        "eps_e eps0 a E0^2 / E_s",
+        lambda v: v["eps_e"] * EPS0 * v["a"] * v["E_0"] ** 2 / v["E_s"],
+    ),
+    Group(
+        "sigma_r",
+        "electric",
+        "conductivity_in",
+        ("conductivity_in", "sigma_e"),
+        "sigma_i / sigma_e",
+        lambda v: v["conductivity_in"] / v["sigma_e"],
+    ),
+    Group(
+        "eps_r",
+        "electric",
+        "permittivity_in",
+        ("permittivity_in", "eps_e"),
+        "eps_i / eps_e",
+        lambda v: v["permittivity_in"] / v["eps_e"],
+    ),
+    Group(
+        "Cm",
+        "electric",
+        "membrane_capacitance",
+        ("membrane_capacitance", "a", "eps_e"),
+        "a C_m / (eps_e eps0)",
+        lambda v: v["a"] * v["membrane_capacitance"] / (v["eps_e"] * EPS0),
+    ),
+    Group(
+        "Gm",
+        "electric",
+        "membrane_conductance",
+        ("membrane_conductance", "a", "sigma_e"),
+        "a G_m / sigma_e",
+        lambda v: v["a"] * v["membrane_conductance"] / v["sigma_e"],
+    ),
+    Group(
+        "t_H",
+        "electric",
+        "conductivity_out",
+        ("t_H", "t_e"),
+        "(mu_out a / E_s) / (eps_e eps0 / sigma_e)",
+        lambda v: v["t_H"] / v["t_e"],
+        optional_in_t_H=True,
+    ),
+    Group(
+        "omega",
+        "electric",
+        "frequency",
+        ("frequency", "t_e"),
+        "2 pi f eps_e eps0 / sigma_e",
+        lambda v: 2.0 * math.pi * v["frequency"] * v["t_e"],
+    ),
+    Group(
+        "omega",
+        "electric",
+        "angular_frequency",
+        ("angular_frequency", "t_e"),
+        "omega eps_e eps0 / sigma_e",
+        lambda v: v["angular_frequency"] * v["t_e"],
+    ),
 )
 
 _SCALE_NAMES = {
@@ -208,8 +333,10 @@ def _expect(key: str) -> str:
     lo = "-inf" if q.lo is None else f"{q.lo:g}"
     hi = "inf" if q.hi is None else f"{q.hi:g}"
     if not q.unit:
-        return f"expected a plain number (a relative permittivity eps / eps0, e.g. {key} = 70); valid range [{lo}, {hi}]"
-    return f"expected a quantity of dimension {q.dimension()} such as \"1 {q.unit}\"; valid range [{lo}, {hi}] {q.unit}"
+        return (
+            f"expected a plain number (a relative permittivity eps / eps0, e.g. {key} = 70); valid range [{lo}, {hi}]"
+        )
+    return f'expected a quantity of dimension {q.dimension()} such as "1 {q.unit}"; valid range [{lo}, {hi}] {q.unit}'
 
 
 def _parse_number(key: str, value) -> float:
@@ -226,8 +353,10 @@ def _parse_number(key: str, value) -> float:
             except Exception:
                 pass
             if q is not None and isinstance(q, ureg().Quantity) and not q.dimensionless:
-                raise ValueError(f"physical.{key}: {value!r} has dimension {q.dimensionality}; {_expect(key)} "
-                                 "(for an absolute permittivity divide by eps0 = 8.854e-12 F/m)") from None
+                raise ValueError(
+                    f"physical.{key}: {value!r} has dimension {q.dimensionality}; {_expect(key)} "
+                    f"(for an absolute permittivity divide by eps0 = {EPS0:.4g} F/m)"
+                ) from None
             raise ValueError(f"physical.{key}: cannot read {value!r} as a number; {_expect(key)}") from None
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ValueError(f"physical.{key}: got {value!r}; {_expect(key)}")
@@ -245,23 +374,31 @@ def parse_quantity(key: str, value) -> float:
     if isinstance(value, bool) or not isinstance(value, (str, int, float)):
         raise ValueError(f"physical.{key}: got {value!r}; {_expect(key)}")
     if not isinstance(value, str) or not _NUMBER.match(value):
-        raise ValueError(f"physical.{key}: missing number or unit in {value!r}: write a string with a unit, "
-                         f"e.g. {key} = \"{value if not isinstance(value, str) else 1} {spec.unit}\"; {_expect(key)}")
+        raise ValueError(
+            f"physical.{key}: missing number or unit in {value!r}: write a string with a unit, "
+            f'e.g. {key} = "{value if not isinstance(value, str) else 1} {spec.unit}"; {_expect(key)}'
+        )
     try:
         q = ureg().Quantity(value)
     except Exception as e:  # pint raises many kinds (UndefinedUnitError, DefinitionSyntaxError, AssertionError, ...)
         why = f" ({type(e).__name__}: {e})" if str(e) else ""
-        raise ValueError(f"physical.{key}: cannot read {value!r} as a number with a unit{why}; {_expect(key)}") from None
+        raise ValueError(
+            f"physical.{key}: cannot read {value!r} as a number with a unit{why}; {_expect(key)}"
+        ) from None
     if not isinstance(q, ureg().Quantity) or q.dimensionless:
         raise ValueError(f"physical.{key}: missing unit in {value!r}; {_expect(key)}")
     if not q.check(spec.dimension()):
-        raise ValueError(f"physical.{key}: {value!r} has dimension {q.dimensionality}, wrong for this key; {_expect(key)}")
+        raise ValueError(
+            f"physical.{key}: {value!r} has dimension {q.dimensionality}, wrong for this key; {_expect(key)}"
+        )
     if key in _FREQUENCY_REFUSES:
         bad, other = _FREQUENCY_REFUSES[key]
         if bad in str(q.units):
             what = "an angular frequency (rad/s)" if bad == "radian" else "a frequency in cycles per second (Hz)"
-            raise ValueError(f"physical.{key}: {value!r} is {what}: give it as physical.{other}, "
-                             f"or write {key} in {spec.unit} ({QUANTITIES[key].description})")
+            raise ValueError(
+                f"physical.{key}: {value!r} is {what}: give it as physical.{other}, "
+                f"or write {key} in {spec.unit} ({QUANTITIES[key].description})"
+            )
     try:
         check_range(f"physical.{key}", q.to(spec.unit).magnitude, spec.lo, spec.hi, unit=spec.unit)
     except ValueError as e:
@@ -278,9 +415,14 @@ def tension_unit(si: dict[str, float], law: str, C: float) -> float | None:
         return None
     key = given[0]
     if law == "drop" and key != "surface_tension":
-        raise ValueError(f"physical.{key}: a drop (membrane.law = 'drop') has no elastic modulus; give physical.surface_tension")
+        raise ValueError(
+            f"physical.{key}: a drop (membrane.law = 'drop') has no elastic modulus; give physical.surface_tension"
+        )
     if law != "drop" and key == "surface_tension":
-        raise ValueError(f"physical.surface_tension: applies to membrane.law = 'drop', not {law!r}; give young_modulus or shear_modulus")
+        raise ValueError(
+            f"physical.surface_tension: applies to membrane.law = 'drop', not {law!r}; "
+            "give young_modulus or shear_modulus"
+        )
     if key == "shear_modulus":
         g = si[key]
         return 3.0 * g if law == "neo_hookean" else 2.0 * g * (1.0 + 2.0 * C) / (1.0 + C)
@@ -293,7 +435,7 @@ def resolve(table: dict, *, law: str = "skalak", C: float = 1.0, time_unit: str 
     `time_unit` is the scene's time unit, "t_H" (flow scenes, AC periodic electric scenes) or
     "t_e" (a membrane charge integrated in time): durations are divided by it."""
     if not isinstance(table, dict):
-        raise ValueError("[physical] must be a table of key = \"value unit\" entries")
+        raise ValueError('[physical] must be a table of key = "value unit" entries')
     if time_unit not in ("t_H", "t_e"):
         raise ValueError(f"time_unit: must be 't_H' or 't_e', got {time_unit!r}")
     si = {k: parse_quantity(k, v) for k, v in table.items()}
@@ -347,3 +489,61 @@ def resolve(table: dict, *, law: str = "skalak", C: float = 1.0, time_unit: str 
 def group_table(field: str) -> str | None:
     """The TOML table of a derivable scene field (`"flow"` for `"Ca_f"`), or None."""
     return next((g.table for g in GROUPS if g.field == field), None)
+
+
+# --------------------------------------------------------------------------------------------
+# lengths given as a number or a string "value unit" (pixel sizes, edge noise of observed contours)
+
+# case-insensitive spellings of the common microscopy units, beside pint's own names
+LENGTH_ALIASES = {
+    "um": "um",
+    "µm": "um",
+    "μm": "um",
+    "micron": "um",
+    "microns": "um",
+    "micrometer": "um",
+    "micrometre": "um",
+    "nm": "nm",
+    "mm": "mm",
+    "m": "m",
+}
+_LENGTH = re.compile(r"\s*([-+0-9.eE]+)\s*(.*?)\s*")
+_LENGTH_PER_PIXEL = re.compile(r"\s*([-+0-9.eE]+)\s*(.*?)\s*(/\s*(px|pixel))?\s*")
+
+
+def length_factor(unit: str, to: str = "um") -> float:
+    """How many `to` one `unit` is; `unit` is a pint length unit or a `LENGTH_ALIASES` spelling.
+    Raises `ValueError` if it is not a length."""
+    key = unit.strip()
+    key = LENGTH_ALIASES.get(key.lower(), key)
+    try:
+        return float(ureg()(key).to(to).magnitude)
+    except Exception as err:  # pint raises several types (undefined unit, dimensionality)
+        raise ValueError(f"{unit!r} is not a length unit") from err
+
+
+def parse_length(name: str, value, unit: str = "um", *, per_pixel: bool = False, example: str = "0.1 um") -> float:
+    """A positive, finite length in `unit`, from a number (already in `unit`) or a string "value unit".
+
+    The string's unit is read by `length_factor`; with `per_pixel` a trailing "/px" or "/pixel" is
+    allowed ("65 nm/px"). Raises `ValueError` naming `name`, the unit and the valid range (0, inf)."""
+    what = f"length in {unit}" + (" per pixel" if per_pixel else "")
+    if isinstance(value, str):
+        m = (_LENGTH_PER_PIXEL if per_pixel else _LENGTH).fullmatch(value)
+        try:
+            if m is None or not m.group(2):
+                raise ValueError(value)
+            v = float(m.group(1)) * length_factor(m.group(2), unit)
+        except ValueError:
+            raise ValueError(f"{name}: {value!r} must be a number with a length unit, e.g. {example!r}") from None
+    else:
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"{name}: expected a positive {what} (a number in (0, inf), or a string such as "
+                f"{example!r}), got {value!r}"
+            ) from None
+    if not math.isfinite(v) or v <= 0.0:
+        raise ValueError(f"{name}: must be a positive {what} (finite; valid range (0, inf)), got {value!r}")
+    return v

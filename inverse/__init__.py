@@ -1,56 +1,76 @@
 """inverse: fit membrane properties (E_s via the capillary number, and the Skalak C) to observed
 capsule shapes by differentiating through the capjax simulation.
 
-    from inverse import observe, fit
-    obs = observe.read_observation("examples/observed_contour_sphere_Ca0.02_C1.csv", sigma_edge=0.02)
-    scene = fit.ExtensionalFlowScene.create("sphere", n=16)
-    result = fit.fit(obs, scene, viscosity=1e-3, strain_rate=100.0)
+    import inverse
+    obs = inverse.read_observation("examples/observed_contour_sphere_Ca0.02_C1.csv", sigma_edge=0.02)
+    scene = inverse.ExtensionalFlowScene.create("sphere", n=16)
+    result = inverse.fit.fit(obs, scene, viscosity=1e-3, strain_rate=100.0)
     print(result.summary()); result.to_json()
 
 Time series (the transient after the onset): `series.fit_series(frames, scene, strain_rate)`.
-See docs/inverse.md.
+
+Modules: `problems` (the fit problems), `steady` (the steady state and its implicit derivative),
+`derivative` (the derivative methods as objects), `misfit`, `noise`, `uncertainty`, `result`,
+`driver` (the Levenberg–Marquardt driver), `fit` (the steady fit), `series` (the time-series
+fit), `conditions` and `design` (stiffness design), `observe` and `synthetic` (observations),
+`report` (files of `capjax fit`), `cli` (the `capjax fit` and `capjax design` commands).
+See docs/guide/inverse.md (usage) and docs/method/inverse.md (method).
 """
 
 import capjax as _capjax  # noqa: F401  (enables float64)
 
-from . import design, fit, misfit, observe, series, synthetic  # noqa: E402  (the modules; `fit.fit` is the fitting function)
-
-from .fit import (  # noqa: E402
-    ExtensionalFlowScene,
-    FieldScene,
-    FitResult,
-    WarmStart,
-    residual_correlation_factor,
-    shape_residuals,
-    small_deformation_start,
-    steady_growth_rate,
-    steady_state,
-)
-from .series import Frames, fit_series, series_residuals, transient_states  # noqa: E402
-from .misfit import ObservedPoints, closest_points, observation_residuals, rms_distance  # noqa: E402
-from .observe import (  # noqa: E402
-    Contour,
-    Observation,
-    contour_from_arrays,
-    contour_from_image,
-    contour_from_mask,
-    observation_from_image,
-    read_image,
-    meridian_from_contour,
-    read_observation,
-    read_contour,
-    read_contours,
-    synthetic_contour,
-    validate_closed_contour,
-)
-
-__all__ = [
-    "Contour", "ExtensionalFlowScene", "FieldScene", "FitResult", "Frames", "ObservedPoints", "WarmStart", "Observation", "closest_points",
-    "contour_from_arrays", "contour_from_image", "contour_from_mask", "design", "fit", "fit_series",
-    "observation_from_image",
-    "read_image", "residual_correlation_factor", "synthetic", "meridian_from_contour", "misfit", "observation_residuals", "observe",
-    "read_observation",
-    "read_contour", "read_contours", "rms_distance", "series", "series_residuals", "shape_residuals",
-    "small_deformation_start", "steady_growth_rate", "steady_state", "synthetic_contour", "transient_states",
-    "validate_closed_contour",
-]
+# the modules (`fit.fit` is the fitting function), then the public names
+from . import conditions as conditions
+from . import derivative as derivative
+from . import design as design
+from . import driver as driver
+from . import fit as fit
+from . import misfit as misfit
+from . import noise as noise
+from . import observe as observe
+from . import problems as problems
+from . import result as result
+from . import series as series
+from . import steady as steady
+from . import synthetic as synthetic
+from . import uncertainty as uncertainty
+from .conditions import FieldConditions as FieldConditions
+from .conditions import FlowConditions as FlowConditions
+from .derivative import AbstractDerivative as AbstractDerivative
+from .derivative import ForwardTrajectory as ForwardTrajectory
+from .derivative import ImplicitSteady as ImplicitSteady
+from .derivative import ReverseTrajectory as ReverseTrajectory
+from .derivative import derivative_from_name as derivative_from_name
+from .derivative import shape_residuals as shape_residuals
+from .derivative import steady_state as steady_state
+from .fit import small_deformation_start as small_deformation_start
+from .misfit import ObservedPoints as ObservedPoints
+from .misfit import closest_points as closest_points
+from .misfit import observation_residuals as observation_residuals
+from .misfit import rms_distance as rms_distance
+from .noise import residual_correlation_factor as residual_correlation_factor
+from .observe import Contour as Contour
+from .observe import Observation as Observation
+from .observe import contour_from_arrays as contour_from_arrays
+from .observe import contour_from_image as contour_from_image
+from .observe import contour_from_mask as contour_from_mask
+from .observe import meridian_from_contour as meridian_from_contour
+from .observe import observation_from_image as observation_from_image
+from .observe import read_contour as read_contour
+from .observe import read_contours as read_contours
+from .observe import read_image as read_image
+from .observe import read_observation as read_observation
+from .observe import validate_closed_contour as validate_closed_contour
+from .problems import AbstractFitProblem as AbstractFitProblem
+from .problems import ExtensionalFlowScene as ExtensionalFlowScene
+from .problems import FieldScene as FieldScene
+from .result import FitResult as FitResult
+from .series import Frames as Frames
+from .series import fit_series as fit_series
+from .series import series_residuals as series_residuals
+from .series import transient_states as transient_states
+from .steady import Steady as Steady
+from .steady import WarmStart as WarmStart
+from .steady import steady_growth_rate as steady_growth_rate
+from .synthetic import synthetic_contour as synthetic_contour
+from .uncertainty import Uncertainty as Uncertainty

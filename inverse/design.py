@@ -1,20 +1,21 @@
 r"""Gradient-based stiffness design: choose $E_s$ (and $C$) for a target steady deformation
 or a membrane-tension limit.
 
-A scene of `inverse.fit` (`ExtensionalFlowScene`, parameters $\theta=(Ca_f, C)$, or
+A fit problem of `inverse.problems` (`ExtensionalFlowScene`, parameters $\theta=(Ca_f, C)$, or
 `FieldScene`, $\theta=(Ca_e, C)$) maps the capillary number and the Skalak dilatation
 modulus to a steady shape. The capillary number *is* the stiffness in a given forcing:
 
-$$Ca_f=\frac{\mu e a}{E_s}\quad(\text{flow}),\qquad Ca_e=\frac{\varepsilon_e\varepsilon_0 a E_0^2}{E_s}\quad(\text{field}),
+$$Ca_f=\frac{\mu e a}{E_s}\quad(\text{flow}),\qquad
+Ca_e=\frac{\varepsilon_e\varepsilon_0 a E_0^2}{E_s}\quad(\text{field}),
 \qquad\text{so}\quad E_s=\frac{S}{Ca},\quad S=\mu e a\ \text{or}\ \varepsilon_e\varepsilon_0 a E_0^2,$$
 
-$S$ being the tension scale of the forcing (`FlowConditions`, `FieldConditions`). Tensions
+$S$ being the tension scale of the forcing (`inverse.conditions`: `FlowConditions`, `FieldConditions`). Tensions
 of capjax are in units of $E_s$, so a physical tension is $E_s\,\hat T=S\,\hat T/Ca$.
 
 **Target deformation** (`design_for_deformation`). Solve
 $$\rho(p)=\frac{D(\theta)-D^*}{|D^*-D_0|}=0,\qquad p=\log\theta_{free},$$
-with $D=(L-B)/(L+B)$ of the steady shape (Newton-polished, `inverse.fit.steady_state`
-with `method="implicit"`: $dD/dp$ exact by the implicit function theorem) and $D_0$ the
+with $D=(L-B)/(L+B)$ of the steady shape (Newton-polished, `inverse.steady_state`
+with `ImplicitSteady()`: $dD/dp$ exact by the implicit function theorem) and $D_0$ the
 rest deformation, by `optimistix.LevenbergMarquardt` on the log parameters. With one free
 parameter ($Ca$) this is a root find (LM converges quadratically at a zero residual). With
 two ($Ca$, $C$) and one target the designs form a curve; LM returns the point on it reached
@@ -40,7 +41,7 @@ the optimum (`capjax.integrate.solve.simulate` to its steady-state event, tighte
 tolerances, no Newton polish): its $D$ and $\hat T_{max}$ against the target. Stopping at
 $\max|\dot{\mathbf x}|<$ `steady_tol`, its state is within about `steady_tol` $\times\,\tau$
 of the steady state, $\tau$ the slowest relaxation time (~85 $t_H$ at $Ca_f=0.02$,
-docs/inverse.md), which bounds its own accuracy.
+docs/method/inverse.md), which bounds its own accuracy.
 
 Bad input (unknown parameter names, a target outside the reachable range, a
 non-positive limit, conditions that do not match the scene) raises `ValueError` naming
@@ -56,7 +57,6 @@ import math
 import time
 import warnings
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -67,82 +67,20 @@ from jaxtyping import Array, Float
 from capjax import theory
 from capjax.capsule import CapsuleModel
 from capjax.geometry.meridian import deformation, geometry
-from capjax.integrate import events
-from capjax.integrate.solve import simulate
+from capjax.integrate import SolveOptions, Status, simulate
 from capjax.membrane import traction
 
-from .fit import FAILED_RESIDUAL, _max_rate, _result_message, _SceneBase, lm_runner, steady_state
+from .conditions import FieldConditions, FlowConditions, check_positive
+from .derivative import FAILED_RESIDUAL, ImplicitSteady, steady_state
+from .driver import lm_runner
+from .problems import AbstractFitProblem
+from .result import clean_json, result_message
+from .steady import max_rate
 
-EPS0 = 8.8541878128e-12  # F/m
 MAX_DEFORMATION = 0.4  # |D| beyond which steady solves at N ~ 12-16 are not trusted (target range)
 MIN_DEFORMATION_CHANGE = 1e-4  # |D* - D_rest| below which the design is the rest shape (nothing to design)
 RIGID_SPHERE_TENSION = 5.0  # max tension of a rigid sphere in uniaxial extension, units of mu e a
 OBJECTIVES = ("deformation", "max_tension")
-
-
-# --------------------------------------------------------------------------------------------
-# physical conditions
-
-
-@dataclasses.dataclass(frozen=True)
-class FlowConditions:
-    r"""Uniaxial extensional flow: outer viscosity $\mu$ (Pa s), strain rate $e$ (1/s), equivalent
-    radius $a$ (µm). Tension scale $S=\mu e a$ (N/m); $E_s=S/Ca_f$."""
-
-    viscosity: float
-    strain_rate: float
-    radius_um: float
-    capillary_name = "Ca_f"
-
-    def __post_init__(self):
-        for k in ("viscosity", "strain_rate", "radius_um"):
-            _positive(k, getattr(self, k))
-
-    @property
-    def tension_scale(self) -> float:
-        """mu e a in N/m."""
-        return self.viscosity * self.strain_rate * self.radius_um * 1e-6
-
-    def describe(self) -> dict:
-        return {"viscosity": {"value": self.viscosity, "units": "Pa s"},
-                "strain_rate": {"value": self.strain_rate, "units": "1/s"},
-                "radius": {"value": self.radius_um, "units": "um"},
-                "tension_scale": {"value": self.tension_scale * 1e6, "units": "uN/m", "formula": "mu e a"}}
-
-
-@dataclasses.dataclass(frozen=True)
-class FieldConditions:
-    r"""Uniform electric field: relative permittivity $\varepsilon_e$ of the outer medium, field
-    strength $E_0$ (V/m), radius $a$ (µm). Tension scale $S=\varepsilon_e\varepsilon_0 a E_0^2$; $E_s=S/Ca_e$."""
-
-    permittivity: float
-    field_strength: float
-    radius_um: float
-    capillary_name = "Ca_e"
-
-    def __post_init__(self):
-        for k in ("permittivity", "field_strength", "radius_um"):
-            _positive(k, getattr(self, k))
-
-    @property
-    def tension_scale(self) -> float:
-        return self.permittivity * EPS0 * self.radius_um * 1e-6 * self.field_strength**2
-
-    def describe(self) -> dict:
-        return {"permittivity": {"value": self.permittivity, "units": "1 (relative)"},
-                "field_strength": {"value": self.field_strength, "units": "V/m"},
-                "radius": {"value": self.radius_um, "units": "um"},
-                "tension_scale": {"value": self.tension_scale * 1e6, "units": "uN/m",
-                                  "formula": "eps_e eps0 a E0^2"}}
-
-
-def _positive(name, v):
-    try:
-        ok = math.isfinite(float(v)) and float(v) > 0
-    except (TypeError, ValueError):
-        ok = False
-    if not ok:
-        raise ValueError(f"{name}: must be a positive finite number, got {v!r}")
 
 
 # --------------------------------------------------------------------------------------------
@@ -171,9 +109,14 @@ class ForwardCheck:
 
     def to_dict(self) -> dict:
         d = {k: v for k, v in dataclasses.asdict(self).items() if k not in ("r", "y")}
-        d["units"] = {"max_tension": "E_s", "max_tension_scaled": "S (tension scale of the forcing)",
-                      "t_final": "t_H = mu a / E_s", "max_rate": "a / t_H", "wall_s": "s",
-                      "max_tension_mN_per_m": "mN/m"}
+        d["units"] = {
+            "max_tension": "E_s",
+            "max_tension_scaled": "S (tension scale of the forcing)",
+            "t_final": "t_H = mu a / E_s",
+            "max_rate": "a / t_H",
+            "wall_s": "s",
+            "max_tension_mN_per_m": "mN/m",
+        }
         return d
 
 
@@ -202,25 +145,34 @@ class DesignResult:
     def to_dict(self) -> dict:
         units = {"Ca_f": "1 (mu e a / E_s)", "Ca_e": "1 (eps_e eps0 a E0^2 / E_s)", "C": "1"}
         d = dataclasses.asdict(self)
-        d["parameters"] = {k: {"value": v, "units": units.get(k, "1"), "designed": k in self.free}
-                           for k, v in self.values.items()}
+        d["parameters"] = {
+            k: {"value": v, "units": units.get(k, "1"), "designed": k in self.free} for k, v in self.values.items()
+        }
         d.pop("values")
         d["forward_check"] = None if self.forward_check is None else self.forward_check.to_dict()
-        d["units"] = {"target": "1 (D)" if self.objective == "deformation" else "S (tension scale of the forcing)",
-                      "achieved": {"deformation": "1", "max_tension": "E_s", "max_tension_scaled": "S"},
-                      "sensitivity": "d metric / d log(parameter); metric D, or log(max_tension_scaled)",
-                      "wall_s": "s", "physical": "see each entry"}
+        d["units"] = {
+            "target": "1 (D)" if self.objective == "deformation" else "S (tension scale of the forcing)",
+            "achieved": {"deformation": "1", "max_tension": "E_s", "max_tension_scaled": "S"},
+            "sensitivity": "d metric / d log(parameter); metric D, or log(max_tension_scaled)",
+            "wall_s": "s",
+            "physical": "see each entry",
+        }
         return d
 
     def to_json(self, **kw) -> str:
-        return json.dumps(_clean(self.to_dict()), indent=kw.pop("indent", 2), **kw)
+        return json.dumps(clean_json(self.to_dict()), indent=kw.pop("indent", 2), **kw)
 
     def summary(self) -> str:
-        what = (f"target D = {self.target:.4g}" if self.objective == "deformation"
-                else f"max tension <= {self.target:.4g} S")
-        lines = [f"design of {', '.join(self.free)} for {what} "
-                 f"({'converged' if self.success else 'NOT converged'}: {self.message}); "
-                 f"{self.n_steps} LM steps, {self.wall_s:.1f} s"]
+        what = (
+            f"target D = {self.target:.4g}"
+            if self.objective == "deformation"
+            else f"max tension <= {self.target:.4g} S"
+        )
+        lines = [
+            f"design of {', '.join(self.free)} for {what} "
+            f"({'converged' if self.success else 'NOT converged'}: {self.message}); "
+            f"{self.n_steps} LM steps, {self.wall_s:.1f} s"
+        ]
         lines += [f"  {k} = {v:.6g}" + ("" if k in self.free else " (fixed)") for k, v in self.values.items()]
         lines.append("  achieved (Newton root): " + ", ".join(f"{k} = {v:.6g}" for k, v in self.achieved.items()))
         for k, q in self.physical.items():
@@ -228,27 +180,18 @@ class DesignResult:
                 lines.append(f"  {k} = {q['value']:.5g} {q['units']}")
         fc = self.forward_check
         if fc is not None:
-            lines.append(f"  forward check ({fc.status}, t = {fc.t_final:.4g} t_H, {fc.num_steps} steps): "
-                         f"D = {fc.deformation:.6g}, max tension = {fc.max_tension:.5g} E_s"
-                         + (f" = {fc.max_tension_mN_per_m:.4g} mN/m" if fc.max_tension_mN_per_m is not None else "")
-                         + (f"; relative error against the target {fc.relative_error:+.2e}"
-                            if fc.relative_error is not None else ""))
+            lines.append(
+                f"  forward check ({fc.status}, t = {fc.t_final:.4g} t_H, {fc.num_steps} steps): "
+                f"D = {fc.deformation:.6g}, max tension = {fc.max_tension:.5g} E_s"
+                + (f" = {fc.max_tension_mN_per_m:.4g} mN/m" if fc.max_tension_mN_per_m is not None else "")
+                + (
+                    f"; relative error against the target {fc.relative_error:+.2e}"
+                    if fc.relative_error is not None
+                    else ""
+                )
+            )
         lines += [f"  warning: {w}" for w in self.warnings]
         return "\n".join(lines)
-
-
-def _clean(o):
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    if isinstance(o, (np.floating, np.integer)):
-        return _clean(o.item())
-    if isinstance(o, np.ndarray):
-        return _clean(o.tolist())
-    if isinstance(o, dict):
-        return {k: _clean(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_clean(v) for v in o]
-    return o
 
 
 # --------------------------------------------------------------------------------------------
@@ -263,7 +206,7 @@ def max_tension(model: CapsuleModel, r: Float[Array, " n1"], y: Float[Array, " n
     return jnp.max(jnp.maximum(t_s, t_p))
 
 
-def _metrics(scene: _SceneBase, theta, r, y):
+def _metrics(scene: AbstractFitProblem, theta, r, y):
     """(D, max tension in E_s, max tension in units of the forcing scale S = T / Ca)."""
     t = max_tension(scene.model(theta), r, y)
     return deformation(r, y), t, t / theta[0]
@@ -278,7 +221,7 @@ def _design_runner(idx: tuple[int, ...], max_steps: int, rtol: float, atol: floa
     def fn(p, args):
         scene, fixed_theta, weights, targets = args
         theta = fixed_theta.at[jnp.asarray(idx)].set(jnp.exp(p))
-        st = steady_state(scene, theta, "implicit")
+        st = steady_state(scene, theta, ImplicitSteady())
         r = jnp.where(st.ok, st.r, scene.rest_r)
         y = jnp.where(st.ok, st.y, scene.rest_y)
         d, t, g = _metrics(scene, theta, r, y)
@@ -294,42 +237,56 @@ def _design_runner(idx: tuple[int, ...], max_steps: int, rtol: float, atol: floa
 # forward check
 
 
+# the forward check's solve: tighter than the design's own (a plain trajectory, no Newton polish)
+FORWARD_CHECK = SolveOptions(rtol=1e-8, atol=1e-10, steady_tol=1e-5, max_steps=20000)
+
+
 @eqx.filter_jit
-def _forward(scene: _SceneBase, theta, t1: float, rtol: float, atol: float, steady_tol: float, max_steps: int):
+def _forward(scene: AbstractFitProblem, theta, t1: float, options: SolveOptions):
     model = scene.model(theta)
-    traj = simulate(model, t1, None, solver=scene.solver, rtol=rtol, atol=atol, steady_tol=steady_tol,
-                    max_steps=max_steps)
+    traj = simulate(model, t1, None, options=options)
     x = traj.state_final
     d, t, g = _metrics(scene, theta, x.r, x.y)
-    return x.r, x.y, d, t, g, _max_rate(model, x), traj.t_final, traj.num_steps, traj.event_mask, traj.result
+    return x.r, x.y, d, t, g, max_rate(model, x), traj.t_final, traj.num_steps, traj.event_mask, traj.result
 
 
-def _status(mask, result) -> str:
-    mask = np.asarray(mask)
-    if mask.any():
-        return events.REASONS[int(np.argmax(mask))]
-    if result == diffrax.RESULTS.max_steps_reached:
-        return "max_steps"
-    return "solver_failure" if result != diffrax.RESULTS.successful else "end_time"
-
-
-def forward_check(scene: _SceneBase, theta, *, conditions=None, objective: str | None = None,
-                  target: float | None = None, t1: float = 3000.0, rtol: float = 1e-8, atol: float = 1e-10,
-                  steady_tol: float = 1e-5, max_steps: int = 20000) -> ForwardCheck:
+def forward_check(
+    scene: AbstractFitProblem,
+    theta,
+    *,
+    conditions=None,
+    objective: str | None = None,
+    target: float | None = None,
+    t1: float = 3000.0,
+    options: SolveOptions = FORWARD_CHECK,
+) -> ForwardCheck:
     """Plain `simulate` of `scene` at `theta` from the rest shape to its steady-state event (no
-    Newton polish), with tighter tolerances than the design's solves; D and the maximum tension
+    Newton polish), with tighter tolerances than the design's solves (`options`, with the scene's
+    solver); D and the maximum tension
     of the final state, and, given the `objective` and its `target`, the relative error.
 
     At N = 12 the discretisation leaks volume at ~1e-6 / t_H, so the rate never falls much
     below that: keep `steady_tol` >= 1e-5 there (1e-6 ran to t1 at D ~ 0.2)."""
     theta = jnp.asarray(theta, dtype=jnp.float64)
+    options = eqx.tree_at(lambda o: o.solver, options, scene.options.solver)
+    if options.steady_tol is None:
+        raise ValueError("forward_check: options.steady_tol is None; the check runs to the steady-state event")
     t0 = time.perf_counter()
-    r, y, d, t, g, rate, tf, ns, mask, res = jax.block_until_ready(
-        _forward(scene, theta, float(t1), float(rtol), float(atol), float(steady_tol), int(max_steps)))
+    r, y, d, t, g, rate, tf, ns, mask, res = jax.block_until_ready(_forward(scene, theta, float(t1), options))
     wall = time.perf_counter() - t0
-    fc = ForwardCheck(deformation=float(d), max_tension=float(t), max_tension_scaled=float(g),
-                      status=_status(mask, res), t_final=float(tf), num_steps=int(ns), max_rate=float(rate),
-                      steady_tol=float(steady_tol), wall_s=wall, r=np.asarray(r), y=np.asarray(y))
+    fc = ForwardCheck(
+        deformation=float(d),
+        max_tension=float(t),
+        max_tension_scaled=float(g),
+        status=Status.decode(mask, res).value,
+        t_final=float(tf),
+        num_steps=int(ns),
+        max_rate=float(rate),
+        steady_tol=float(options.steady_tol),
+        wall_s=wall,
+        r=np.asarray(r),
+        y=np.asarray(y),
+    )
     if conditions is not None:
         fc.max_tension_mN_per_m = float(g) * conditions.tension_scale * 1e3
     if objective is not None and target is not None:
@@ -343,7 +300,7 @@ def forward_check(scene: _SceneBase, theta, *, conditions=None, objective: str |
 # validation (before anything compiles)
 
 
-def _check_free(scene: _SceneBase, free) -> tuple[str, ...]:
+def _check_free(scene: AbstractFitProblem, free) -> tuple[str, ...]:
     if isinstance(free, str):
         free = (free,)
     free = tuple(free)
@@ -359,33 +316,35 @@ def _check_free(scene: _SceneBase, free) -> tuple[str, ...]:
     return free
 
 
-def _check_start(scene: _SceneBase, start: dict | None, default: dict) -> dict[str, float]:
+def _check_start(scene: AbstractFitProblem, start: dict | None, default: dict) -> dict[str, float]:
     s = dict(default)
     for k, v in (start or {}).items():
         if k not in scene.names:
             raise ValueError(f"start: unknown parameter {k!r}; this scene has {scene.names}")
-        _positive(f"start[{k!r}]", v)
+        check_positive(f"start[{k!r}]", v)
         s[k] = float(v)
     return s
 
 
-def _check_conditions(scene: _SceneBase, conditions):
+def _check_conditions(scene: AbstractFitProblem, conditions):
     if conditions is None:
         return
     if not isinstance(conditions, (FlowConditions, FieldConditions)):
         raise ValueError(f"conditions: a FlowConditions or FieldConditions, got {type(conditions).__name__}")
     if conditions.capillary_name != scene.names[0]:
-        raise ValueError(f"conditions: {type(conditions).__name__} gives {conditions.capillary_name}, but this scene's "
-                         f"capillary number is {scene.names[0]} (use "
-                         f"{'FlowConditions' if scene.names[0] == 'Ca_f' else 'FieldConditions'})")
+        raise ValueError(
+            f"conditions: {type(conditions).__name__} gives {conditions.capillary_name}, but this scene's "
+            f"capillary number is {scene.names[0]} (use "
+            f"{'FlowConditions' if scene.names[0] == 'Ca_f' else 'FieldConditions'})"
+        )
 
 
-def _is_sphere(scene: _SceneBase) -> bool:
+def _is_sphere(scene: AbstractFitProblem) -> bool:
     rad = np.hypot(np.asarray(scene.rest_r), np.asarray(scene.rest_y))
     return bool(np.max(np.abs(rad - rad.mean())) < 1e-8)
 
 
-def deformation_range(scene: _SceneBase) -> tuple[float, float]:
+def deformation_range(scene: AbstractFitProblem) -> tuple[float, float]:
     """Targets accepted by `design_for_deformation`: in extensional flow (Ca_f > 0, fitted in
     log) the capsule elongates, so D_rest < D* <= MAX_DEFORMATION; in a field the sign depends on
     the electric parameters: |D*| <= MAX_DEFORMATION, D* != D_rest."""
@@ -395,7 +354,7 @@ def deformation_range(scene: _SceneBase) -> tuple[float, float]:
     return -MAX_DEFORMATION, MAX_DEFORMATION
 
 
-def _check_target_deformation(scene: _SceneBase, target) -> float:
+def _check_target_deformation(scene: AbstractFitProblem, target) -> float:
     try:
         target = float(target)
     except (TypeError, ValueError):
@@ -403,10 +362,15 @@ def _check_target_deformation(scene: _SceneBase, target) -> float:
     lo, hi = deformation_range(scene)
     d0 = scene.rest_deformation()
     if not math.isfinite(target) or not (lo < target <= hi) or abs(target - d0) < MIN_DEFORMATION_CHANGE:
-        what = ("the capsule elongates in extensional flow (Ca_f > 0)" if scene.names[0] == "Ca_f"
-                else "steady shapes are trusted up to this size")
-        raise ValueError(f"target_D: {target!r} is out of the reachable range {lo:.4g} < D <= {hi:.4g} "
-                         f"(rest deformation D_rest = {d0:.4g}; {what}; |D - D_rest| >= {MIN_DEFORMATION_CHANGE:g})")
+        what = (
+            "the capsule elongates in extensional flow (Ca_f > 0)"
+            if scene.names[0] == "Ca_f"
+            else "steady shapes are trusted up to this size"
+        )
+        raise ValueError(
+            f"target_D: {target!r} is out of the reachable range {lo:.4g} < D <= {hi:.4g} "
+            f"(rest deformation D_rest = {d0:.4g}; {what}; |D - D_rest| >= {MIN_DEFORMATION_CHANGE:g})"
+        )
     return target
 
 
@@ -414,7 +378,7 @@ def _check_target_deformation(scene: _SceneBase, target) -> float:
 # the designs
 
 
-def _default_capillary(scene: _SceneBase, target_d: float, c: float) -> float:
+def _default_capillary(scene: AbstractFitProblem, target_d: float, c: float) -> float:
     r"""Small-deformation start: $D-D_0=\frac{15}{2}(2+\nu)Ca_f$ (sphere in extension, Barthès-Biesel &
     Rallison), or $\frac{9}{64}(5+\nu)Ca_e$ in a DC field; it underestimates Ca by up to 2x at D ~ 0.2."""
     nu = float(theory.skalak_poisson(c))
@@ -422,8 +386,9 @@ def _default_capillary(scene: _SceneBase, target_d: float, c: float) -> float:
     return max(abs(target_d - scene.rest_deformation()) / slope, 1e-4)
 
 
-def _solve(scene, objective, target_metric, weights, free, s, conditions, max_steps, rtol, atol, check,
-           check_kw, report_target):
+def _solve(
+    scene, objective, target_metric, weights, free, s, conditions, max_steps, rtol, atol, check, check_kw, report_target
+):
     names = scene.names
     idx = tuple(names.index(k) for k in free)
     fixed_theta = jnp.asarray([float(s[k]) for k in names])
@@ -432,7 +397,8 @@ def _solve(scene, objective, target_metric, weights, free, s, conditions, max_st
     run = _design_runner(idx, int(max_steps), float(rtol), float(atol))
     t0 = time.perf_counter()
     p, result, nsteps, rho, (ok, metrics), jac = jax.block_until_ready(
-        run(p0, (scene, fixed_theta, jnp.asarray(weights), targets)))
+        run(p0, (scene, fixed_theta, jnp.asarray(weights), targets))
+    )
     wall = time.perf_counter() - t0
     theta = np.asarray(fixed_theta.at[jnp.asarray(idx)].set(jnp.exp(p)))
     values = {k: float(theta[i]) for i, k in enumerate(names)}
@@ -441,7 +407,7 @@ def _solve(scene, objective, target_metric, weights, free, s, conditions, max_st
     w = float(weights[row])
     jac = np.asarray(jac)
     sens = {k: float(jac[row, i] / w) for i, k in enumerate(free)} if bool(ok) else {}
-    msg = _result_message(result)
+    msg = result_message(result)
     success = bool(ok) and result == optx.RESULTS.successful and abs(float(np.asarray(rho)[row])) < 1e-4
     warn = []
     if not bool(ok):
@@ -449,40 +415,72 @@ def _solve(scene, objective, target_metric, weights, free, s, conditions, max_st
     elif not success:
         warn.append(f"the design did not reach its target ({msg}; residual {float(np.asarray(rho)[row]):.2e})")
     if objective == "max_tension" and bool(ok) and sens.get(names[0], 1.0) <= 0:
-        warn.append("the maximum tension decreases with Ca here: softer membranes are below the limit too, "
-                    "so this is not the smallest admissible E_s")
+        warn.append(
+            "the maximum tension decreases with Ca here: softer membranes are below the limit too, "
+            "so this is not the smallest admissible E_s"
+        )
     if len(free) > 1:
-        warn.append(f"{len(free)} free parameters for one target: the designs form a family; this is the one "
-                    "reached from the start (see sensitivity for the trade-off)")
+        warn.append(
+            f"{len(free)} free parameters for one target: the designs form a family; this is the one "
+            "reached from the start (see sensitivity for the trade-off)"
+        )
     phys = {}
     if conditions is not None:
         es = conditions.tension_scale / values[names[0]]
         c = values["C"]
-        phys = {**conditions.describe(),
-                "E_s": {"value": es * 1e6, "units": "uN/m", "formula": "S / " + names[0]},
-                "G": {"value": es * (1.0 + c) / (2.0 * (1.0 + 2.0 * c)) * 1e6, "units": "uN/m",
-                      "formula": "E_s (1 + C) / (2 (1 + 2 C))"},
-                "max_tension": {"value": g * conditions.tension_scale * 1e3, "units": "mN/m"}}
+        phys = {
+            **conditions.describe(),
+            "E_s": {"value": es * 1e6, "units": "uN/m", "formula": "S / " + names[0]},
+            "G": {
+                "value": es * (1.0 + c) / (2.0 * (1.0 + 2.0 * c)) * 1e6,
+                "units": "uN/m",
+                "formula": "E_s (1 + C) / (2 (1 + 2 C))",
+            },
+            "max_tension": {"value": g * conditions.tension_scale * 1e3, "units": "mN/m"},
+        }
         if objective == "max_tension":
             phys["limit"] = {"value": report_target * conditions.tension_scale * 1e3, "units": "mN/m"}
-    res = DesignResult(objective=objective, target=float(report_target), names=tuple(names), values=values,
-                       free=free, achieved={"deformation": d, "max_tension": t, "max_tension_scaled": g},
-                       sensitivity=sens, success=success, message=msg, n_steps=int(nsteps), wall_s=wall,
-                       n_nodes=scene.n, start={k: float(v) for k, v in s.items()}, physical=phys, warnings=warn)
+    res = DesignResult(
+        objective=objective,
+        target=float(report_target),
+        names=tuple(names),
+        values=values,
+        free=free,
+        achieved={"deformation": d, "max_tension": t, "max_tension_scaled": g},
+        sensitivity=sens,
+        success=success,
+        message=msg,
+        n_steps=int(nsteps),
+        wall_s=wall,
+        n_nodes=scene.n,
+        start={k: float(v) for k, v in s.items()},
+        physical=phys,
+        warnings=warn,
+    )
     if check and bool(ok):
-        res.forward_check = forward_check(scene, theta, conditions=conditions, objective=objective,
-                                          target=report_target, **(check_kw or {}))
-        if res.forward_check.status != events.STEADY:
+        res.forward_check = forward_check(
+            scene, theta, conditions=conditions, objective=objective, target=report_target, **(check_kw or {})
+        )
+        if res.forward_check.status != Status.steady_state:
             res.warnings.append(f"the forward check ended without a steady state ({res.forward_check.status})")
     for m in res.warnings:
         warnings.warn(m, stacklevel=3)
     return res
 
 
-def design_for_deformation(scene: _SceneBase, target_D: float, *, free=("Ca_f",), start: dict | None = None,
-                           conditions: FlowConditions | FieldConditions | None = None, max_steps: int = 30,
-                           rtol: float = 1e-6, atol: float = 1e-6, check: bool = True,
-                           check_kw: dict | None = None) -> DesignResult:
+def design_for_deformation(
+    scene: AbstractFitProblem,
+    target_D: float,
+    *,
+    free=("Ca_f",),
+    start: dict | None = None,
+    conditions: FlowConditions | FieldConditions | None = None,
+    max_steps: int = 30,
+    rtol: float = 1e-6,
+    atol: float = 1e-6,
+    check: bool = True,
+    check_kw: dict | None = None,
+) -> DesignResult:
     r"""The capillary number (and optionally C) at which the steady deformation of `scene` is `target_D`.
 
     $$\text{solve}\quad \frac{D(\theta)-D^*}{|D^*-D_0|}=0\quad\text{in}\quad p=\log\theta_{free}$$
@@ -500,16 +498,39 @@ def design_for_deformation(scene: _SceneBase, target_D: float, *, free=("Ca_f",)
     target = _check_target_deformation(scene, target_D)
     _check_conditions(scene, conditions)
     c0 = float((start or {}).get("C", 1.0))
-    _positive("start['C']", c0)
+    check_positive("start['C']", c0)
     s = _check_start(scene, start, {scene.names[0]: _default_capillary(scene, target, c0), "C": c0})
     scale = abs(target - scene.rest_deformation())
-    return _solve(scene, "deformation", [target, 0.0], [1.0 / scale, 0.0], free, s, conditions, max_steps,
-                  rtol, atol, check, check_kw, target)
+    return _solve(
+        scene,
+        "deformation",
+        [target, 0.0],
+        [1.0 / scale, 0.0],
+        free,
+        s,
+        conditions,
+        max_steps,
+        rtol,
+        atol,
+        check,
+        check_kw,
+        target,
+    )
 
 
-def design_for_max_tension(scene: _SceneBase, limit: float, *, conditions=None, free=("Ca_f",),
-                           start: dict | None = None, max_steps: int = 30, rtol: float = 1e-6, atol: float = 1e-6,
-                           check: bool = True, check_kw: dict | None = None) -> DesignResult:
+def design_for_max_tension(
+    scene: AbstractFitProblem,
+    limit: float,
+    *,
+    conditions=None,
+    free=("Ca_f",),
+    start: dict | None = None,
+    max_steps: int = 30,
+    rtol: float = 1e-6,
+    atol: float = 1e-6,
+    check: bool = True,
+    check_kw: dict | None = None,
+) -> DesignResult:
     r"""The smallest stiffness $E_s$ (largest Ca) whose steady maximum membrane tension stays within `limit`.
 
     $$\text{solve}\quad \log\frac{\hat T_{max}(\theta)}{Ca}-\log\frac{T_{lim}}{S}=0,\qquad E_s=\frac{S}{Ca}$$
@@ -535,11 +556,29 @@ def design_for_max_tension(scene: _SceneBase, limit: float, *, conditions=None, 
         raise ValueError(f"limit: the tension limit must be positive and finite ({unit}), got {limit!r}")
     scaled = lim / conditions.tension_scale if conditions is not None else lim
     if scene.names[0] == "Ca_f" and _is_sphere(scene) and scaled <= RIGID_SPHERE_TENSION:
-        lo = (f"{RIGID_SPHERE_TENSION * conditions.tension_scale * 1e3:.4g} mN/m (5 mu e a)" if conditions is not None
-              else f"{RIGID_SPHERE_TENSION:g} (5 mu e a)")
-        raise ValueError(f"limit: {limit!r} {unit} is out of the reachable range: even a rigid sphere carries a maximum "
-                         f"tension of {lo} in this flow; the limit must exceed it (or weaken the flow)")
+        lo = (
+            f"{RIGID_SPHERE_TENSION * conditions.tension_scale * 1e3:.4g} mN/m (5 mu e a)"
+            if conditions is not None
+            else f"{RIGID_SPHERE_TENSION:g} (5 mu e a)"
+        )
+        raise ValueError(
+            f"limit: {limit!r} {unit} is out of the reachable range: even a rigid sphere carries a "
+            f"maximum tension of {lo} in this flow; the limit must exceed it (or weaken the flow)"
+        )
     c0 = float((start or {}).get("C", 1.0))
     s = _check_start(scene, start, {scene.names[0]: 0.01, "C": c0})
-    return _solve(scene, "max_tension", [0.0, math.log(scaled)], [0.0, 1.0], free, s, conditions, max_steps,
-                  rtol, atol, check, check_kw, scaled)
+    return _solve(
+        scene,
+        "max_tension",
+        [0.0, math.log(scaled)],
+        [0.0, 1.0],
+        free,
+        s,
+        conditions,
+        max_steps,
+        rtol,
+        atol,
+        check,
+        check_kw,
+        scaled,
+    )

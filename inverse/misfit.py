@@ -47,8 +47,8 @@ def _bases(n: int, theta: Array):
     ke = jnp.arange(0, n + 1, dtype=jnp.float64)
     so, co = jnp.sin(theta[:, None] * ko), jnp.cos(theta[:, None] * ko)
     se, ce = jnp.sin(theta[:, None] * ke), jnp.cos(theta[:, None] * ke)
-    odd = (so, ko * co, -ko**2 * so)
-    even = (ce, -ke * se, -ke**2 * ce)
+    odd = (so, ko * co, -(ko**2) * so)
+    even = (ce, -ke * se, -(ke**2) * ce)
     return odd, even
 
 
@@ -60,7 +60,9 @@ def meridian_coefficients(r: Float[Array, " n1"], y: Float[Array, " n1"]):
     return b, a
 
 
-def _curve(b, a, theta):
+def meridian_curve(b, a, theta):
+    """The meridian of the coefficients `(b, a)` (`meridian_coefficients`) at the angles `theta`, with its
+    first and second derivatives: `((r, y), (r', y'), (r'', y''))`."""
     n = a.shape[-1] - 1
     (so, so1, so2), (ce, ce1, ce2) = _bases(n, theta)
     return (so @ b, ce @ a), (so1 @ b, ce1 @ a), (so2 @ b, ce2 @ a)
@@ -77,19 +79,19 @@ def closest_points(r_nodes, y_nodes, pr, py, refine: int = 8):
     b, a = meridian_coefficients(r_nodes, y_nodes)
     bs, as_ = jax.lax.stop_gradient(b), jax.lax.stop_gradient(a)
     grid = jnp.linspace(0.0, np.pi, refine * n + 1)
-    (gr, gy), _, _ = _curve(bs, as_, grid)
+    (gr, gy), _, _ = meridian_curve(bs, as_, grid)
     d2 = (pr[:, None] - gr[None, :]) ** 2 + (py[:, None] - gy[None, :]) ** 2
     th = grid[jnp.argmin(d2, axis=1)]
     cell = np.pi / (refine * n)
     for _ in range(_NEWTON_ITERATIONS):
-        (xr, xy), (dr, dy), (ddr, ddy) = _curve(bs, as_, th)
+        (xr, xy), (dr, dy), (ddr, ddy) = meridian_curve(bs, as_, th)
         ur, uy = xr - pr, xy - py
         g = ur * dr + uy * dy
         h = dr**2 + dy**2 + ur * ddr + uy * ddy
         h = jnp.where(h > 0, h, dr**2 + dy**2)  # Gauss-Newton fallback where the distance is not convex
         th = th - jnp.clip(g / h, -cell, cell)
     th = jax.lax.stop_gradient(th)
-    (xr, xy), (dr, dy), _ = _curve(b, a, th)
+    (xr, xy), (dr, dy), _ = meridian_curve(b, a, th)
     speed = jnp.sqrt(dr**2 + dy**2)
     nr, ny = -dy / speed, dr / speed
     return th, (pr - xr) * nr + (py - xy) * ny

@@ -11,12 +11,31 @@ from pathlib import Path
 
 import numpy as np
 
-from .design import _clean
+from .result import clean_json
 
 CSV_COLUMNS = (
-    "source", "frame", "time_s", "n_points", "radius_um", "Ca_f", "Ca_f_rel_stderr", "C", "C_rel_stderr",
-    "E_s_uN_per_m", "E_s_rel_stderr", "G_uN_per_m", "G_rel_stderr", "chi2", "reduced_chi2", "rms_distance_um",
-    "observed_D", "fitted_D_forward", "success", "lm_steps", "wall_s", "warnings",
+    "source",
+    "frame",
+    "time_s",
+    "n_points",
+    "radius_um",
+    "Ca_f",
+    "Ca_f_rel_stderr",
+    "C",
+    "C_rel_stderr",
+    "E_s_uN_per_m",
+    "E_s_rel_stderr",
+    "G_uN_per_m",
+    "G_rel_stderr",
+    "chi2",
+    "reduced_chi2",
+    "rms_distance_um",
+    "observed_D",
+    "fitted_D_forward",
+    "success",
+    "lm_steps",
+    "wall_s",
+    "warnings",
 )
 
 
@@ -24,12 +43,26 @@ def cell_record(obs, result, check=None, frame=None) -> dict:
     """One cell's JSON record: the `FitResult` (values, standard errors, correlation, units,
     warnings), the observation's geometry and, if given, the forward check of the fitted shape."""
     d = result.to_dict()
-    d["observation"] = {"source": obs.source, "frame": frame, "time_s": obs.time_s, "radius_um": obs.radius_um,
-                        "axis_angle_deg": obs.axis_angle_deg, "centre_um": list(obs.centre_um),
-                        "asymmetry_um": obs.asymmetry_um, "n_input_points": obs.n_input,
-                        "sigma_edge_um": obs.sigma_edge_um, "deformation": obs.deformation(),
-                        "units": {"radius_um": "um", "centre_um": "um", "asymmetry_um": "um",
-                                  "sigma_edge_um": "um", "axis_angle_deg": "deg", "time_s": "s"}}
+    d["observation"] = {
+        "source": obs.source,
+        "frame": frame,
+        "time_s": obs.time_s,
+        "radius_um": obs.radius_um,
+        "axis_angle_deg": obs.axis_angle_deg,
+        "centre_um": list(obs.centre_um),
+        "asymmetry_um": obs.asymmetry_um,
+        "n_input_points": obs.n_input,
+        "sigma_edge_um": obs.sigma_edge_um,
+        "deformation": obs.deformation(),
+        "units": {
+            "radius_um": "um",
+            "centre_um": "um",
+            "asymmetry_um": "um",
+            "sigma_edge_um": "um",
+            "axis_angle_deg": "deg",
+            "time_s": "s",
+        },
+    }
     d["forward_check"] = None if check is None else check.to_dict()
     return d
 
@@ -41,20 +74,35 @@ def csv_row(obs, result, check=None, frame=None) -> dict:
         q = ph.get(k)
         return "" if q is None else q[field]
 
-    return {"source": obs.source, "frame": "" if frame is None else frame,
-            "time_s": "" if obs.time_s is None else obs.time_s, "n_points": result.n_points,
-            "radius_um": obs.radius_um, "Ca_f": v.get("Ca_f"), "Ca_f_rel_stderr": se.get("Ca_f", ""),
-            "C": v.get("C"), "C_rel_stderr": se.get("C", ""), "E_s_uN_per_m": phys("E_s", "value"),
-            "E_s_rel_stderr": phys("E_s", "rel_stderr"), "G_uN_per_m": phys("G", "value"),
-            "G_rel_stderr": phys("G", "rel_stderr"), "chi2": result.chi2, "reduced_chi2": result.reduced_chi2,
-            "rms_distance_um": result.rms_distance_um, "observed_D": obs.deformation(),
-            "fitted_D_forward": "" if check is None else check.deformation, "success": result.success,
-            "lm_steps": result.n_steps, "wall_s": result.wall_s, "warnings": "; ".join(result.warnings)}
+    return {
+        "source": obs.source,
+        "frame": "" if frame is None else frame,
+        "time_s": "" if obs.time_s is None else obs.time_s,
+        "n_points": result.n_points,
+        "radius_um": obs.radius_um,
+        "Ca_f": v.get("Ca_f"),
+        "Ca_f_rel_stderr": se.get("Ca_f", ""),
+        "C": v.get("C"),
+        "C_rel_stderr": se.get("C", ""),
+        "E_s_uN_per_m": phys("E_s", "value"),
+        "E_s_rel_stderr": phys("E_s", "rel_stderr"),
+        "G_uN_per_m": phys("G", "value"),
+        "G_rel_stderr": phys("G", "rel_stderr"),
+        "chi2": result.chi2,
+        "reduced_chi2": result.reduced_chi2,
+        "rms_distance_um": result.rms_distance_um,
+        "observed_D": obs.deformation(),
+        "fitted_D_forward": "" if check is None else check.deformation,
+        "success": result.success,
+        "lm_steps": result.n_steps,
+        "wall_s": result.wall_s,
+        "warnings": "; ".join(result.warnings),
+    }
 
 
 def write_json(path, payload: dict) -> Path:
     path = Path(path)
-    path.write_text(json.dumps(_clean(payload), indent=2) + "\n", encoding="utf-8")
+    path.write_text(json.dumps(clean_json(payload), indent=2) + "\n", encoding="utf-8")
     return path
 
 
@@ -85,14 +133,14 @@ def fit_figure(path, cells: list[tuple], title: str = "", max_panels: int = 16) 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .observe import synthetic_contour
+    from .synthetic import synthetic_contour
 
     cells = cells[:max_panels]
     k = max(len(cells), 1)
     ncol = min(k, 4)
     nrow = math.ceil(k / ncol)
     fig, axes = plt.subplots(nrow, ncol, figsize=(max(3.4 * ncol, 5.0), 3.4 * nrow), squeeze=False)
-    for ax in axes.flat[len(cells):]:
+    for ax in axes.flat[len(cells) :]:
         ax.axis("off")
     for ax, (contour, obs, result, check) in zip(axes.flat, cells):
         xi, eta = contour_in_axis_frame(contour, obs)

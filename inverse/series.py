@@ -36,12 +36,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from capjax.integrate.solve import simulate
+from capjax.integrate import SolveOptions, simulate
 
 from . import misfit as _misfit
-from .fit import (FAILED_RESIDUAL, GN_STEP_LIMIT, FitResult, _fitted_shape, _gauss_newton_step_in_se, _physical,
-                  _result_message, _SceneBase, _uncertainty, checked_starts, lm_runner, small_deformation_start)
+from .derivative import FAILED_RESIDUAL
+from .driver import checked_starts, lm_runner, multistart
+from .fit import small_deformation_start
 from .observe import Observation
+from .problems import AbstractFitProblem
+from .result import FitResult, fitted_shape
+from .uncertainty import Uncertainty
 
 
 class Frames(eqx.Module):
@@ -62,11 +66,13 @@ class Frames(eqx.Module):
 
 
 def _check(observations, times_s, forcing_rate, scene):
-    if not isinstance(scene, _SceneBase):
+    if not isinstance(scene, AbstractFitProblem):
         raise TypeError(f"scene: an ExtensionalFlowScene or FieldScene, got {type(scene).__name__}")
     if scene.base_model.initial_state().charge is not None:
-        raise ValueError("scene: a time-series fit needs a scene without a membrane charge state (flow, or a field "
-                         "with periodic=True / quasi-static charging); the charging clock would be rescaled")
+        raise ValueError(
+            "scene: a time-series fit needs a scene without a membrane charge state (flow, or a field "
+            "with periodic=True / quasi-static charging); the charging clock would be rescaled"
+        )
     obs = list(observations)
     if len(obs) < 1 or not all(isinstance(o, Observation) for o in obs):
         raise ValueError("observations: a non-empty list of inverse.observe.Observation (one per frame)")
@@ -84,15 +90,16 @@ def _check(observations, times_s, forcing_rate, scene):
     return obs, t
 
 
-def transient_states(scene: _SceneBase, theta, strain, rtol: float = 1e-7, atol: float = 1e-9,
-                     max_steps: int = 20000):
+def transient_states(
+    scene: AbstractFitProblem, theta, strain, rtol: float = 1e-7, atol: float = 1e-9, max_steps: int = 20000
+):
     """The meridians at the forcing's times `strain` ($T_k=s\\,t_k$) from the rest shape, and
     whether the solve reached the last frame without a failure event. Differentiable in
     `theta` by forward mode."""
     model = scene.model(theta)
     model = eqx.tree_at(lambda m: m.kinematic_factor, model, model.kinematic_factor / theta[0])
-    traj = simulate(model, strain[-1], strain, solver=scene.solver, rtol=rtol, atol=atol, max_steps=max_steps,
-                    steady_tol=None, adjoint=diffrax.ForwardMode())
+    options = SolveOptions(solver=scene.options.solver, rtol=rtol, atol=atol, max_steps=max_steps, steady_tol=None)
+    traj = simulate(model, strain[-1], strain, options=options, adjoint=diffrax.ForwardMode())
     k = strain.shape[0]
     r, y = traj.states.r[:k], traj.states.y[:k]
     ok = (traj.result == diffrax.RESULTS.successful) & ~jnp.any(traj.event_mask)
@@ -100,7 +107,7 @@ def transient_states(scene: _SceneBase, theta, strain, rtol: float = 1e-7, atol:
     return r, y, ok
 
 
-def series_residuals(scene: _SceneBase, frames: Frames, theta, **solver):
+def series_residuals(scene: AbstractFitProblem, frames: Frames, theta, **solver):
     """(residuals of all frames, flattened (K m), the simulated meridians, ok)."""
     r, y, ok = transient_states(scene, theta, frames.strain, **solver)
     rest_r, rest_y = jnp.asarray(scene.rest_r), jnp.asarray(scene.rest_y)
@@ -118,17 +125,31 @@ def _series_runner(idx: tuple[int, ...], max_steps: int, rtol: float, atol: floa
 
     def fn(p, args):
         sc, fixed_theta, fr = args
-        rho, (r, y, ok) = series_residuals(sc, fr, fixed_theta.at[jnp.asarray(idx)].set(jnp.exp(p)),
-                                           rtol=solver_rtol, atol=solver_rtol * 1e-2)
+        rho, (r, y, ok) = series_residuals(
+            sc, fr, fixed_theta.at[jnp.asarray(idx)].set(jnp.exp(p)), rtol=solver_rtol, atol=solver_rtol * 1e-2
+        )
         return rho, (ok, r[-1], y[-1])
 
     return lm_runner(fn, rtol, atol, max_steps)
 
 
-def fit_series(observations: Sequence[Observation], scene: _SceneBase, forcing_rate: float, *, times_s=None,
-               starts: list[dict] | None = None, free: tuple[str, ...] | None = None, viscosity: float | None = None,
-               max_steps: int = 40, rtol: float = 1e-4, atol: float = 1e-4, solver_rtol: float = 1e-7,
-               scale_by_residuals: bool = False, correlated_noise: bool = False, restarts: int = 2) -> FitResult:
+def fit_series(
+    observations: Sequence[Observation],
+    scene: AbstractFitProblem,
+    forcing_rate: float,
+    *,
+    times_s=None,
+    starts: list[dict] | None = None,
+    free: tuple[str, ...] | None = None,
+    viscosity: float | None = None,
+    max_steps: int = 40,
+    rtol: float = 1e-4,
+    atol: float = 1e-4,
+    solver_rtol: float = 1e-7,
+    scale_by_residuals: bool = False,
+    correlated_noise: bool = False,
+    restarts: int = 2,
+) -> FitResult:
     """Levenberg–Marquardt fit of the transient of `scene` to the frames `observations`.
 
     - `forcing_rate` s (1/s): the strain rate e (extensional flow) or eps_e eps0 E0^2 / mu (field).
@@ -141,48 +162,65 @@ def fit_series(observations: Sequence[Observation], scene: _SceneBase, forcing_r
     names = scene.names
     free, starts = checked_starts(names, free, starts, small_deformation_start(obs[-1], scene))
     frames = Frames.of(obs, t, forcing_rate)
-    idx = jnp.asarray([names.index(k) for k in free])
+    idx = tuple(names.index(k) for k in free)
     keep = np.concatenate([np.arange(c) + i * int(frames.points.r.shape[1]) for i, c in enumerate(frames.counts)])
 
-    run = _series_runner(tuple(names.index(k) for k in free), int(max_steps), float(rtol), float(atol),
-                         float(solver_rtol))
+    run = _series_runner(idx, int(max_steps), float(rtol), float(atol), float(solver_rtol))
 
     t0 = time.perf_counter()
-    best, tried = None, []
-    for s in starts:
-        fixed_theta = jnp.asarray([float(s[k]) for k in names])
-        p0 = jnp.log(jnp.asarray([float(s[k]) for k in free]))
-        p, nsteps = p0, 0
-        for attempt in range(restarts + 1):  # a fresh trust region while short of the minimum, as in `fit`
-            p, result, k_steps, rho, (ok, r_last, y_last), jac = jax.block_until_ready(
-                run(p, (scene, fixed_theta, frames)))
-            rho, jac = np.asarray(rho)[keep], np.asarray(jac)[keep]
-            nsteps += int(k_steps)
-            if not bool(ok) or _gauss_newton_step_in_se(jac, rho) < GN_STEP_LIMIT:
-                break
-        chi2 = float(np.sum(rho**2)) if bool(ok) else math.inf
-        tried.append({"start": {k: float(v) for k, v in s.items()}, "chi2": chi2, "steps": int(nsteps),
-                      "message": _result_message(result), "ok": bool(ok)})
-        if best is None or chi2 < best[0]:
-            best = (chi2, s, fixed_theta, p, result, nsteps, rho, ok, jac, r_last, y_last)
+    # a fresh trust region while short of the minimum, as in `fit`; a failed solve is not restarted
+    best, outcomes = multistart(
+        run,
+        starts,
+        names,
+        free,
+        lambda fixed_theta: (scene, fixed_theta, frames),
+        restarts=restarts,
+        ok_of=lambda aux: aux[0],
+        trim=lambda rho, jac: (np.asarray(rho)[keep], np.asarray(jac)[keep]),
+        retry_failed=False,
+    )
     wall = time.perf_counter() - t0
-    chi2, s, fixed_theta, p, result, nsteps, rho, ok, jac, r_last, y_last = best
-    theta = np.asarray(fixed_theta.at[idx].set(jnp.exp(p)))
+    _, r_last, y_last = best.aux
+    ok = best.ok
+    theta = best.theta(idx)
     values = {k: float(theta[i]) for i, k in enumerate(names)}
-    red, cov, rel, corr, fcorr, warn, success, gn, msg = _uncertainty(
-        chi2, rho, jac, ok, result, free, names, obs[-1].sigma_edge_um, scale_by_residuals, correlated_noise, restarts,
-        what="transient up to the last frame")
-    for w in warn:
+    unc = Uncertainty.at_estimate(
+        best.chi2,
+        best.rho,
+        best.jac,
+        ok,
+        best.result,
+        free,
+        names,
+        obs[-1].sigma_edge_um,
+        scale_by_residuals,
+        correlated_noise,
+        restarts,
+        what="transient up to the last frame",
+    )
+    for w in unc.warnings:
         warnings.warn(w, stacklevel=2)
     # a: the frames' mean equivalent radius (each frame is scaled by its own)
     a_um = float(np.mean([o.radius_um for o in obs]))
-    phys = _physical(values, rel, free, names, a_um, viscosity, forcing_rate, cov) if bool(ok) else {}
-    m = int(rho.size)
+    phys = unc.physical(values, names, a_um, viscosity, forcing_rate) if ok else {}
+    m = int(best.rho.size)
     sig_um = float(np.mean([o.sigma * o.radius_um for o in obs]))
-    return FitResult(names=tuple(names), values=values, rel_stderr=rel, correlation=corr, free=free, chi2=chi2,
-                     n_points=m, reduced_chi2=red, rms_distance_um=float(np.sqrt(chi2 / m) * sig_um) if bool(ok)
-                     else math.nan, success=success, message=msg, n_steps=int(nsteps),
-                     wall_s=wall, n_nodes=scene.n, method="forward (transient)",
-                     start={kk: float(v) for kk, v in s.items()}, physical=phys, warnings=warn, starts_tried=tried,
-                     residual_correlation_factor=fcorr, gauss_newton_step_in_se=gn,
-                     **_fitted_shape(r_last, y_last, obs[-1], bool(ok)))
+    rms = float(np.sqrt(best.chi2 / m) * sig_um) if ok else math.nan
+    return FitResult(
+        names=tuple(names),
+        values=values,
+        free=free,
+        chi2=best.chi2,
+        n_points=m,
+        rms_distance_um=rms,
+        n_steps=int(best.n_steps),
+        wall_s=wall,
+        n_nodes=scene.n,
+        method="forward (transient)",
+        start={k: float(v) for k, v in best.start.items()},
+        physical=phys,
+        starts_tried=[o.record() for o in outcomes],
+        **unc.result_fields(),
+        **fitted_shape(r_last, y_last, obs[-1], ok),
+    )

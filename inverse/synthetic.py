@@ -1,9 +1,12 @@
-r"""Synthetic microscope images of simulated capsules, for recovery studies and tests.
+r"""Synthetic observations of simulated capsules (side-view contours and microscope images), for
+recovery studies, examples and tests.
 
-`synthetic_image` turns a simulated meridian (r, y in units of a, at the spectral nodes) into
-the grey-level side view a camera would record, in four steps:
+`synthetic_contour` traces a simulated meridian (r, y in units of a, at the spectral nodes) as
+the closed side-view contour (µm) an edge detector would return, with Gaussian noise normal to
+the curve. `synthetic_image` turns such a meridian into the grey-level side view a camera would
+record, in four steps:
 
-1. **Edge jitter.** The exact side-view outline (`observe.synthetic_contour`, traced densely
+1. **Edge jitter.** The exact side-view outline (`synthetic_contour`, traced densely
    from the spectral interpolant) is displaced along its normal by a random field: independent
    Gaussian values of standard deviation `edge_jitter_px` at knots spaced `jitter_spacing_px`
    along the arc, linearly interpolated between them (a model of membrane flicker and of the
@@ -19,7 +22,7 @@ the grey-level side view a camera would record, in four steps:
    contrast).
 
 Pixel (row i, column j) is centred at (x, y) = (j, i) * `pixel_size_um` (the convention of
-`observe.contour_from_image`). `edge_noise_px` reports the nominal total edge noise: the jitter
+`inverse.observe.contour_from_image`). `edge_noise_px` reports the nominal total edge noise: the jitter
 and the pixel-noise part (first-order propagation through marching squares,
 `pixel_noise_edge_px`) added in quadrature.
 """
@@ -29,11 +32,17 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
+import jax.numpy as jnp
 import numpy as np
 from scipy.ndimage import gaussian_filter
 
-from . import observe
+from capjax.geometry import spectral
+from capjax.units import parse_length
+
+if TYPE_CHECKING:  # inverse.observe re-exports synthetic_contour: import it at run time only where used
+    from .observe import Contour
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,6 +70,42 @@ class SyntheticImage:
     @property
     def edge_noise_um(self) -> float:
         return self.edge_noise_px * self.pixel_size_um
+
+
+def synthetic_contour(
+    r_nodes,
+    y_nodes,
+    n_points: int,
+    radius_um: float = 4.0,
+    angle_deg: float = 0.0,
+    centre_um: Sequence[float] = (0.0, 0.0),
+    noise_um: float = 0.0,
+    seed: int | None = 0,
+    phase: float = 0.37,
+) -> tuple[np.ndarray, np.ndarray]:
+    """A closed side-view contour (x, y in µm) of the meridian given at spectral nodes.
+
+    The spectral interpolant of `(r_nodes, y_nodes)` (units of a) is traced over both
+    halves (theta in [0, 2 pi), r odd, y even) at `n_points` points equally spaced in
+    theta, starting at `phase` (so no point need sit on a pole), scaled by `radius_um`,
+    rotated so that the symmetry axis points at `angle_deg`, shifted to `centre_um`, and
+    given Gaussian noise of `noise_um` normal to the curve."""
+    t = phase + 2.0 * np.pi * np.arange(n_points) / n_points
+    rn, yn, tj = jnp.asarray(r_nodes, dtype=jnp.float64), jnp.asarray(y_nodes, dtype=jnp.float64), jnp.asarray(t)
+    rr = np.asarray(spectral.evaluate(rn, spectral.ODD, tj))
+    yy = np.asarray(spectral.evaluate(yn, spectral.EVEN, tj))
+    dr = np.asarray(spectral.evaluate(spectral.derivative(rn, spectral.ODD), spectral.EVEN, tj))
+    dy = np.asarray(spectral.evaluate(spectral.derivative(yn, spectral.EVEN), spectral.ODD, tj))
+    nrm = np.hypot(dr, dy)
+    nr, ny = -dy / nrm, dr / nrm
+    rng = np.random.default_rng(seed)
+    k = rng.standard_normal(n_points) * noise_um / radius_um if noise_um else 0.0
+    rr, yy = rr + k * nr, yy + k * ny
+    th = math.radians(angle_deg)
+    # axial coordinate along (cos, sin), transverse along (-sin, cos)
+    x = radius_um * (yy * math.cos(th) - rr * math.sin(th)) + centre_um[0]
+    y = radius_um * (yy * math.sin(th) + rr * math.cos(th)) + centre_um[1]
+    return x, y
 
 
 def _normals(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -140,22 +185,36 @@ def pixel_noise_edge_px(clean: np.ndarray, level: float, pixel_noise_abs: float)
     return float(pixel_noise_abs * math.sqrt(np.mean(var)))
 
 
-def synthetic_image(r_nodes, y_nodes, radius_um: float, pixel_size_um: float, *, angle_deg: float = 0.0,
-                    offset_um: Sequence[float] = (0.0, 0.0), blur_um: float = 0.1, edge_jitter_px: float = 0.5,
-                    jitter_spacing_px: float = 1.0, pixel_noise: float = 0.02, contrast: float = 1.0,
-                    background: float = 0.0, margin_um: float = 2.0, supersample: int = 16, n_trace: int = 4096,
-                    seed: int | None = 0) -> SyntheticImage:
+def synthetic_image(
+    r_nodes,
+    y_nodes,
+    radius_um: float,
+    pixel_size_um: float,
+    *,
+    angle_deg: float = 0.0,
+    offset_um: Sequence[float] = (0.0, 0.0),
+    blur_um: float = 0.1,
+    edge_jitter_px: float = 0.5,
+    jitter_spacing_px: float = 1.0,
+    pixel_noise: float = 0.02,
+    contrast: float = 1.0,
+    background: float = 0.0,
+    margin_um: float = 2.0,
+    supersample: int = 16,
+    n_trace: int = 4096,
+    seed: int | None = 0,
+) -> SyntheticImage:
     """Grey-level side view of the meridian (r, y) (units of a) of a cell of equivalent radius
     `radius_um`, with its symmetry axis at `angle_deg` and its centre `offset_um` from the image
     centre; see the module docstring for the steps and the noise parameters."""
-    px = observe._image_pixel_size_um(pixel_size_um)
+    px = parse_length("pixel_size_um", pixel_size_um, "um", per_pixel=True)
     if not (math.isfinite(radius_um) and radius_um > 0):
         raise ValueError(f"radius_um: must be finite and > 0, got {radius_um!r}")
     for name, v in (("blur_um", blur_um), ("edge_jitter_px", edge_jitter_px), ("pixel_noise", pixel_noise)):
         if not (math.isfinite(v) and v >= 0):
             raise ValueError(f"{name}: must be finite and >= 0, got {v!r}")
     rng = np.random.default_rng(seed)
-    xu, yu = observe.synthetic_contour(r_nodes, y_nodes, n_trace, radius_um, angle_deg, (0.0, 0.0), 0.0)
+    xu, yu = synthetic_contour(r_nodes, y_nodes, n_trace, radius_um, angle_deg, (0.0, 0.0), 0.0)
     half = max(np.max(np.abs(xu)), np.max(np.abs(yu))) + margin_um
     n = int(math.ceil(2.0 * half / px)) + 1
     centre = ((n - 1) / 2.0 * px + offset_um[0], (n - 1) / 2.0 * px + offset_um[1])
@@ -171,14 +230,22 @@ def synthetic_image(r_nodes, y_nodes, radius_um: float, pixel_size_um: float, *,
     sig_abs = pixel_noise * abs(contrast)
     noisy = noisy + sig_abs * rng.standard_normal(noisy.shape)
     edge_px = pixel_noise_edge_px(clean, background + 0.5 * contrast, sig_abs)
-    return SyntheticImage(image=noisy, clean=clean, truth_um=(xt, yt), pixel_size_um=px, radius_um=float(radius_um),
-                          axis_angle_deg=float(angle_deg), centre_um=(float(centre[0]), float(centre[1])),
-                          blur_um=float(blur_um), edge_jitter_px=float(edge_jitter_px), pixel_noise=float(pixel_noise),
-                          pixel_noise_edge_px=edge_px)
+    return SyntheticImage(
+        image=noisy,
+        clean=clean,
+        truth_um=(xt, yt),
+        pixel_size_um=px,
+        radius_um=float(radius_um),
+        axis_angle_deg=float(angle_deg),
+        centre_um=(float(centre[0]), float(centre[1])),
+        blur_um=float(blur_um),
+        edge_jitter_px=float(edge_jitter_px),
+        pixel_noise=float(pixel_noise),
+        pixel_noise_edge_px=edge_px,
+    )
 
 
-def outline_distance_px(contour: observe.Contour, truth_um: tuple[np.ndarray, np.ndarray], pixel_size_um: float
-                        ) -> np.ndarray:
+def outline_distance_px(contour: Contour, truth_um: tuple[np.ndarray, np.ndarray], pixel_size_um: float) -> np.ndarray:
     """Unsigned distance (px) from each point of an extracted contour to the exact outline
     (a densely traced polyline; nearest vertex, refined on the two adjacent segments)."""
     px = float(pixel_size_um)
@@ -194,8 +261,17 @@ def outline_distance_px(contour: observe.Contour, truth_um: tuple[np.ndarray, np
     return d
 
 
-def calibrate_jitter(r_nodes, y_nodes, radius_um: float, pixel_size_um: float, edge_noise_px: float, *,
-                     draws: int = 4, seed: int = 10_000, **kw) -> tuple[float, float]:
+def calibrate_jitter(
+    r_nodes,
+    y_nodes,
+    radius_um: float,
+    pixel_size_um: float,
+    edge_noise_px: float,
+    *,
+    draws: int = 4,
+    seed: int = 10_000,
+    **kw,
+) -> tuple[float, float]:
     r"""The `edge_jitter_px` for which the extracted outline's rms distance from the exact one is
     `edge_noise_px`, and the noise-free extraction error (px, rms).
 
@@ -204,19 +280,23 @@ def calibrate_jitter(r_nodes, y_nodes, radius_um: float, pixel_size_um: float, e
     in the linear regime the realised variance is e0^2 + p^2 + k^2 j^2 (e0 the deterministic
     extraction error, p the pixel-noise part, j the jitter), and k is measured at j = 1 over
     `draws` images (other seeds than the study's). `kw`: the other arguments of `synthetic_image`."""
+    from .observe import contour_from_image
+
     def rms(j, s):
         im = synthetic_image(r_nodes, y_nodes, radius_um, pixel_size_um, edge_jitter_px=j, seed=s, **kw)
-        c = observe.contour_from_image(im.image, pixel_size_um)
+        c = contour_from_image(im.image, pixel_size_um)
         return float(np.mean(outline_distance_px(c, im.truth_um, pixel_size_um) ** 2))
 
     kw0 = {**kw, "pixel_noise": 0.0}
     im0 = synthetic_image(r_nodes, y_nodes, radius_um, pixel_size_um, edge_jitter_px=0.0, seed=seed, **kw0)
-    c0 = observe.contour_from_image(im0.image, pixel_size_um)
+    c0 = contour_from_image(im0.image, pixel_size_um)
     e0 = float(np.sqrt(np.mean(outline_distance_px(c0, im0.truth_um, pixel_size_um) ** 2)))
     base = np.mean([rms(0.0, seed + k) for k in range(draws)])
     one = np.mean([rms(1.0, seed + k) for k in range(draws)])
     k2 = max(one - base, 1e-12)
     need = edge_noise_px**2 - base
     if need <= 0:
-        raise ValueError(f"edge_noise_px: {edge_noise_px} px is below the noise without jitter ({math.sqrt(base):.3g} px)")
+        raise ValueError(
+            f"edge_noise_px: {edge_noise_px} px is below the noise without jitter ({math.sqrt(base):.3g} px)"
+        )
     return float(math.sqrt(need / k2)), e0

@@ -20,7 +20,7 @@
 # Ca_f = μ e a / E_s and the dilatation parameter C. So for a given flow the stiffness *is*
 # Ca_f: E_s = μ e a / Ca_f.
 #
-# Two design questions (`inverse/design.py`, see `docs/inverse.md`, "Design"):
+# Two design questions (`inverse/design.py`, see `docs/method/inverse.md`, "Design"):
 #
 # 1. **Target deformation.** Which E_s gives a steady Taylor deformation D* = (L − B)/(L + B)?
 #    Solve D(Ca_f) = D* by Levenberg–Marquardt in log Ca_f. D(Ca_f) is the Newton-polished
@@ -59,11 +59,7 @@ try:
     ROOT = Path(__file__).resolve().parents[1]
 except NameError:  # in Jupyter: the working directory is notebooks/ (or the repository root)
     ROOT = Path.cwd().parent if (Path.cwd().parent / "examples").is_dir() else Path.cwd()
-try:
-    import inverse  # (imports capjax: float64)
-except ModuleNotFoundError:  # an editable install made before inverse/ existed: use the checkout
-    sys.path.insert(0, str(ROOT))
-    import inverse
+import inverse  # noqa: E402  (imports capjax: float64; installed with capjax, see pyproject.toml)
 from inverse import design  # noqa: E402
 
 N = int(os.environ.get("CAPJAX_NOTEBOOK_N", "16"))
@@ -105,12 +101,20 @@ res_d = design.design_for_deformation(scene, TARGET_D, conditions=flow)
 RESULTS["wall_s"]["design_deformation_first_call"] = time.perf_counter() - t0
 print(res_d.summary())
 fc = res_d.forward_check
-print(f"\nforward check: D = {fc.deformation:.5f} against the target {TARGET_D} "
-      f"(relative error {fc.relative_error:+.1e}); E_s = {res_d.physical['E_s']['value']:.2f} uN/m")
-RESULTS["design_deformation"] = {"target_D": TARGET_D, "Ca_f": res_d.values["Ca_f"],
-                                 "E_s_uN_per_m": res_d.physical["E_s"]["value"], "lm_steps": res_d.n_steps,
-                                 "achieved_D": res_d.achieved["deformation"], "forward_check_D": fc.deformation,
-                                 "dD_dlogCa": res_d.sensitivity["Ca_f"], "success": res_d.success}
+print(
+    f"\nforward check: D = {fc.deformation:.5f} against the target {TARGET_D} "
+    f"(relative error {fc.relative_error:+.1e}); E_s = {res_d.physical['E_s']['value']:.2f} uN/m"
+)
+RESULTS["design_deformation"] = {
+    "target_D": TARGET_D,
+    "Ca_f": res_d.values["Ca_f"],
+    "E_s_uN_per_m": res_d.physical["E_s"]["value"],
+    "lm_steps": res_d.n_steps,
+    "achieved_D": res_d.achieved["deformation"],
+    "forward_check_D": fc.deformation,
+    "dD_dlogCa": res_d.sensitivity["Ca_f"],
+    "success": res_d.success,
+}
 (OUT / "design_deformation.json").write_text(res_d.to_json())
 
 # %% [markdown]
@@ -122,8 +126,10 @@ t0 = time.perf_counter()
 others = {d: design.design_for_deformation(scene, d, conditions=flow) for d in (0.05, 0.1, 0.2)}
 RESULTS["wall_s"]["three_more_designs"] = time.perf_counter() - t0
 for d, r in others.items():
-    print(f"D* = {d:4.2f}: Ca_f = {r.values['Ca_f']:.5f}, E_s = {r.physical['E_s']['value']:7.2f} uN/m, "
-          f"{r.n_steps} LM steps, forward check D = {r.forward_check.deformation:.5f}")
+    print(
+        f"D* = {d:4.2f}: Ca_f = {r.values['Ca_f']:.5f}, E_s = {r.physical['E_s']['value']:7.2f} uN/m, "
+        f"{r.n_steps} LM steps, forward check D = {r.forward_check.deformation:.5f}"
+    )
 print(f"three designs: {RESULTS['wall_s']['three_more_designs']:.1f} s (with their forward checks)")
 
 # %% [markdown]
@@ -141,7 +147,7 @@ g_sweep = np.array([s.max_tension_scaled for s in sweep])
 fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
 ax1.plot(cas, d_sweep, "o-", color="0.4", label="forward simulations")
 ax1.plot(cas, 7.5 * 2.5 * cas, ":", color="0.6", label="small deformation, 15/2 (2 + ν) Ca_f")
-for d, r in {**others, TARGET_D: res_d}.items():
+for r in {**others, TARGET_D: res_d}.values():
     ax1.plot(r.values["Ca_f"], r.forward_check.deformation, "s", color="C3")
 ca0 = res_d.values["Ca_f"]
 tang = TARGET_D + res_d.sensitivity["Ca_f"] * np.log(cas / ca0)
@@ -183,15 +189,19 @@ for e in rates:
         warnings.simplefilter("ignore")
         r = design.design_for_max_tension(scene, LIMIT, conditions=cond)
     tension_designs.append(r)
-    print(f"e = {e:6.0f} 1/s: E_s >= {r.physical['E_s']['value'] / 1e3:7.3f} mN/m (Ca_f = {r.values['Ca_f']:.4f}, "
-          f"D = {r.achieved['deformation']:.3f}); forward check: max tension "
-          f"{r.forward_check.max_tension_mN_per_m:.3f} mN/m, {r.n_steps} LM steps")
+    print(
+        f"e = {e:6.0f} 1/s: E_s >= {r.physical['E_s']['value'] / 1e3:7.3f} mN/m (Ca_f = {r.values['Ca_f']:.4f}, "
+        f"D = {r.achieved['deformation']:.3f}); forward check: max tension "
+        f"{r.forward_check.max_tension_mN_per_m:.3f} mN/m, {r.n_steps} LM steps"
+    )
 RESULTS["wall_s"]["tension_designs"] = time.perf_counter() - t0
 es_min = np.array([r.physical["E_s"]["value"] for r in tension_designs]) / 1e3  # mN/m
-RESULTS["tension_designs"] = {"strain_rate_per_s": rates.tolist(), "E_s_min_mN_per_m": es_min.tolist(),
-                              "forward_check_max_tension_mN_per_m":
-                                  [r.forward_check.max_tension_mN_per_m for r in tension_designs],
-                              "rigid_sphere_limit_rate_per_s": e_rigid}
+RESULTS["tension_designs"] = {
+    "strain_rate_per_s": rates.tolist(),
+    "E_s_min_mN_per_m": es_min.tolist(),
+    "forward_check_max_tension_mN_per_m": [r.forward_check.max_tension_mN_per_m for r in tension_designs],
+    "rigid_sphere_limit_rate_per_s": e_rigid,
+}
 
 # %% [markdown]
 # Near the rigid limit the required stiffness diverges: the flow's own stress, 5 μ e a,
@@ -203,8 +213,12 @@ RESULTS["tension_designs"] = {"strain_rate_per_s": rates.tolist(), "E_s_min_mN_p
 fig, ax = plt.subplots(figsize=(5.5, 4))
 ax.plot(rates, es_min, "o-", label="smallest E_s with T_max ≤ 10 mN/m")
 ax.axvline(e_rigid, color="0.5", ls=":", label="rigid sphere reaches the limit")
-ax.set(xlabel="strain rate e (1/s)", ylabel="E_s (mN/m)", yscale="log",
-       title=f"lysis-safe stiffness, μ = {MU} Pa s, a = {A_UM} µm")
+ax.set(
+    xlabel="strain rate e (1/s)",
+    ylabel="E_s (mN/m)",
+    yscale="log",
+    title=f"lysis-safe stiffness, μ = {MU} Pa s, a = {A_UM} µm",
+)
 ax.legend(fontsize=8)
 show(fig, "design_tension")
 

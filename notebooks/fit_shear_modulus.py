@@ -21,7 +21,7 @@
 # from the experiment and measuring a from the image, a fitted Ca_f *is* a measurement of
 # E_s = μ e a / Ca_f, and of the shear modulus G = E_s (1 + C) / (2 (1 + 2C)).
 #
-# `inverse` (see `docs/inverse.md`) fits the steady shape computed by capjax to an observed
+# `inverse` (see `docs/guide/inverse.md`) fits the steady shape computed by capjax to an observed
 # side-view contour by Levenberg–Marquardt. It needs the derivative of the *steady state* with
 # respect to (Ca_f, C), which it gets from the implicit-function theorem at the Newton-polished
 # steady state (about 0.7 of a forward solve on top of it), and reports standard errors from
@@ -59,13 +59,10 @@ try:
     ROOT = Path(__file__).resolve().parents[1]
 except NameError:  # in Jupyter: the working directory is notebooks/ (or the repository root)
     ROOT = Path.cwd().parent if (Path.cwd().parent / "examples").is_dir() else Path.cwd()
-try:
-    import inverse  # (imports capjax: float64)
-except ModuleNotFoundError:  # an editable install made before inverse/ existed: use the checkout
-    sys.path.insert(0, str(ROOT))
-    import inverse
 import capjax  # noqa: E402
+import inverse  # noqa: E402  (imports capjax: float64; installed with capjax, see pyproject.toml)
 from capjax.geometry import spectral  # noqa: E402
+
 N = int(os.environ.get("CAPJAX_NOTEBOOK_N", "16"))
 OUT = Path(os.environ.get("CAPJAX_NOTEBOOK_OUT", ROOT / "notebooks" / "out"))
 OUT.mkdir(parents=True, exist_ok=True)
@@ -106,12 +103,18 @@ def show(fig, name: str) -> Path:
 path = ROOT / "examples" / "observed_contour_sphere_Ca0.02_C1.csv"
 contour = inverse.read_contour(path)
 obs = inverse.read_observation(contour, sigma_edge=SIGMA_EDGE)
-print(f"{contour.n_points} contour points -> {obs.n_points} meridian points; a = {obs.radius_um:.4f} um, "
-      f"axis at {obs.axis_angle_deg:.2f} deg, centre ({obs.centre_um[0]:.2f}, {obs.centre_um[1]:.2f}) um, "
-      f"half-to-half rms {1e3 * obs.asymmetry_um:.1f} nm, D = {obs.deformation():.4f}")
-RESULTS["observation"] = {"radius_um": obs.radius_um, "axis_angle_deg": obs.axis_angle_deg,
-                          "deformation": obs.deformation(), "n_points": obs.n_points,
-                          "asymmetry_um": obs.asymmetry_um}
+print(
+    f"{contour.n_points} contour points -> {obs.n_points} meridian points; a = {obs.radius_um:.4f} um, "
+    f"axis at {obs.axis_angle_deg:.2f} deg, centre ({obs.centre_um[0]:.2f}, {obs.centre_um[1]:.2f}) um, "
+    f"half-to-half rms {1e3 * obs.asymmetry_um:.1f} nm, D = {obs.deformation():.4f}"
+)
+RESULTS["observation"] = {
+    "radius_um": obs.radius_um,
+    "axis_angle_deg": obs.axis_angle_deg,
+    "deformation": obs.deformation(),
+    "n_points": obs.n_points,
+    "asymmetry_um": obs.asymmetry_um,
+}
 
 fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
 ax1.plot(contour.x_um, contour.y_um, ".", ms=3)
@@ -134,14 +137,15 @@ show(fig, "observed_contour")
 # %%
 t0 = time.perf_counter()
 scene = inverse.ExtensionalFlowScene.create("sphere", n=N)
-fit_es = inverse.fit.fit(obs, scene, free=("Ca_f",), starts=[{"C": 1.0}], viscosity=VISCOSITY,
-                         strain_rate=STRAIN_RATE)
+fit_es = inverse.fit.fit(obs, scene, free=("Ca_f",), starts=[{"C": 1.0}], viscosity=VISCOSITY, strain_rate=STRAIN_RATE)
 RESULTS["wall_s"]["fit_Ca_f"] = time.perf_counter() - t0
 print(fit_es.summary())
 es = fit_es.physical["E_s"]
 es_se = es["value"] * es["rel_stderr"]
-print(f"\nE_s = {es['value']:.3f} +/- {es_se:.3f} {es['units']}   (truth 20 uN/m; "
-      f"{(es['value'] - 20.0) / es_se:+.1f} standard errors)")
+print(
+    f"\nE_s = {es['value']:.3f} +/- {es_se:.3f} {es['units']}   (truth 20 uN/m; "
+    f"{(es['value'] - 20.0) / es_se:+.1f} standard errors)"
+)
 g = fit_es.physical["G"]
 print(f"G   = {g['value']:.3f} +/- {g['value'] * g['rel_stderr']:.3f} {g['units']}   (C fixed at 1)")
 print(f"fit: {time.perf_counter() - t0:.1f} s including compilation")
@@ -172,12 +176,14 @@ RESULTS["fit_Ca_f"] = {
 # %%
 t0 = time.perf_counter()
 theta = jnp.asarray([fit_es.values["Ca_f"], fit_es.values["C"]])
-traj = eqx.filter_jit(capjax.simulate)(scene.model(theta), 400.0, steady_tol=1e-5)
+traj = eqx.filter_jit(capjax.simulate)(scene.model(theta), 400.0, options=capjax.SolveOptions(steady_tol=1e-5))
 steady = traj.state_final
 rho = np.asarray(inverse.observation_residuals(steady.r, steady.y, obs))
 D_fit = float(capjax.deformation(steady.r, steady.y))
-print(f"steady shape at the estimate: {traj.status()} at t = {float(traj.t_final):.1f}, D = {D_fit:.4f} "
-      f"(observed {obs.deformation():.4f}), {time.perf_counter() - t0:.1f} s")
+print(
+    f"steady shape at the estimate: {traj.status()} at t = {float(traj.t_final):.1f}, D = {D_fit:.4f} "
+    f"(observed {obs.deformation():.4f}), {time.perf_counter() - t0:.1f} s"
+)
 RESULTS["fitted_shape"] = {"status": traj.status(), "D": D_fit}
 # the fitted meridian drawn smoothly: its spectral interpolant (r odd, y even in theta)
 th = np.linspace(0.0, np.pi, 400)
@@ -189,14 +195,16 @@ ax1.plot(yo, ro, ".k", ms=3, label="observed")
 ax1.plot(yo, -ro, ".k", ms=3)
 ax1.plot(a * yf, a * rf, "-r", lw=1.2, label=f"fitted, Ca_f = {fit_es.values['Ca_f']:.4g}")
 ax1.plot(a * yf, -a * rf, "-r", lw=1.2)
-ax1.set(xlabel="y (um)", ylabel="r (um)", aspect="equal",
-        title=f"E_s = {es['value']:.2f} ± {es_se:.2f} uN/m")
+ax1.set(xlabel="y (um)", ylabel="r (um)", aspect="equal", title=f"E_s = {es['value']:.2f} ± {es_se:.2f} uN/m")
 ax1.legend(fontsize=8)
 s = np.linspace(0.0, 1.0, rho.size)
 ax2.plot(s, rho, "o-", ms=3)
 ax2.axhline(0.0, color="0.6", lw=0.8)
-ax2.set(xlabel="position along the meridian (pole to pole)", ylabel="residual / sigma",
-        title=f"residuals: chi2/(M-k) = {fit_es.reduced_chi2:.2f}")
+ax2.set(
+    xlabel="position along the meridian (pole to pole)",
+    ylabel="residual / sigma",
+    title=f"residuals: chi2/(M-k) = {fit_es.reduced_chi2:.2f}",
+)
 show(fig, "observed_vs_fitted")
 RESULTS["residual_rms"] = float(np.sqrt(np.mean(rho**2)))
 
@@ -234,15 +242,21 @@ RESULTS["fit_Ca_f_C"] = {
 }
 
 # the valley: the error ellipse of (log Ca_f, log C) from the covariance
-cov = np.outer([fit_both.rel_stderr["Ca_f"], fit_both.rel_stderr["C"]],
-               [fit_both.rel_stderr["Ca_f"], fit_both.rel_stderr["C"]]) * np.asarray(fit_both.correlation)
+cov = np.outer(
+    [fit_both.rel_stderr["Ca_f"], fit_both.rel_stderr["C"]], [fit_both.rel_stderr["Ca_f"], fit_both.rel_stderr["C"]]
+) * np.asarray(fit_both.correlation)
 w_, v_ = np.linalg.eigh(cov)
 phi = np.linspace(0, 2 * np.pi, 200)
-ell = (v_ @ (np.sqrt(np.maximum(w_, 0))[:, None] * np.stack([np.cos(phi), np.sin(phi)])))
+ell = v_ @ (np.sqrt(np.maximum(w_, 0))[:, None] * np.stack([np.cos(phi), np.sin(phi)]))
 fig, ax = plt.subplots(figsize=(5, 4))
 for k, ls in ((1, "-"), (2, "--")):
-    ax.plot(fit_both.values["Ca_f"] * np.exp(k * ell[0]), fit_both.values["C"] * np.exp(k * ell[1]), ls, color="C0",
-            label=f"{k} sigma")
+    ax.plot(
+        fit_both.values["Ca_f"] * np.exp(k * ell[0]),
+        fit_both.values["C"] * np.exp(k * ell[1]),
+        ls,
+        color="C0",
+        label=f"{k} sigma",
+    )
 ax.plot(fit_both.values["Ca_f"], fit_both.values["C"], "o", color="C0")
 ax.plot(0.02, 1.0, "*r", ms=12, label="truth")
 ax.set(xlabel="Ca_f", ylabel="C", yscale="log", title=f"(Ca_f, C) correlation {corr:+.3f}")

@@ -42,17 +42,16 @@
 # stays within 10⁻³ of the rest volume. So the discocyte scenes use max(N, 20).
 # The runs are shortened to keep the notebook at a couple of minutes on two cores (compiling
 # dominates at this size): Ca_f = 0.1 to t = 40 (the paper's "t = ∞"; capjax at N = 48
-# reaches the steady state at t ≈ 62, `docs/convergence_discocyte.md`), Ca_f = 0.015 to t = 40
+# reaches the steady state at t ≈ 62, `benchmarks/reports/convergence_discocyte.md`), Ca_f = 0.015 to t = 40
 # (the paper's t = 10 and 40; at N = 32 capjax stays biconcave until t ≈ 450, then opens,
-# `docs/paper_extensional.md`), and the AC scene to t = 20 (past the paper's t = 10 snapshot;
-# the steady state comes at t ≈ 186, `docs/paper_electric.md`). Raise N and the end times to
+# `benchmarks/reports/paper_extensional.md`), and the AC scene to t = 20 (past the paper's t = 10 snapshot;
+# the steady state comes at t ≈ 186, `benchmarks/reports/paper_electric.md`). Raise N and the end times to
 # approach the paper's figures.
 #
 # Figures are written to `CAPJAX_NOTEBOOK_OUT` (default `notebooks/out`), and the key numbers
 # to `forward_paper_figures.json` there.
 
 # %%
-import dataclasses
 import json
 import os
 import sys
@@ -98,10 +97,10 @@ def show(fig, name: str) -> Path:
     return path
 
 
-def scene(file: str, **overrides) -> capjax.Scene:
-    """An example scene with fields overridden (n, t_end, save_every): a Scene is a frozen
-    dataclass, and `dataclasses.replace` re-validates it (what `capjax run --n` does)."""
-    return dataclasses.replace(capjax.Scene.from_toml(EXAMPLES / file), **overrides)
+def scene(file: str, n: int, **run) -> capjax.Scene:
+    """An example scene on `n` intervals with `[run]` keys overridden (t_end, save_every): a Scene's
+    tables are frozen specs, and `Scene.replace` re-validates them (what `capjax run --n` does)."""
+    return capjax.Scene.from_toml(EXAMPLES / file).replace(shape={"n": n}, run=run)
 
 
 def dimple(r, y) -> float:
@@ -125,16 +124,20 @@ sc_open = scene("discocyte_extensional.toml", n=N_DISCOCYTE, t_end=40.0, save_ev
 res_open = run_scene(sc_open, OUT)
 ds_open = res_open.dataset
 RESULTS["wall_s"]["Ca_f=0.1"] = time.perf_counter() - t0
-print(f"Ca_f = 0.1:   {res_open.status} at t = {res_open.t_final:.3g}, {ds_open.attrs['num_steps']} steps, "
-      f"{time.perf_counter() - t0:.1f} s (compiling {res_open.compile_time_s:.1f} s)")
+print(
+    f"Ca_f = 0.1:   {res_open.status} at t = {res_open.t_final:.3g}, {ds_open.attrs['num_steps']} steps, "
+    f"{time.perf_counter() - t0:.1f} s (compiling {res_open.compile_time_s:.1f} s)"
+)
 
 t0 = time.perf_counter()
 sc_sub = scene("discocyte_C1_Ca0.015.toml", n=N_DISCOCYTE, t_end=40.0, save_every=5.0)
 res_sub = run_scene(sc_sub)  # no output folder: the dataset stays in memory
 ds_sub = res_sub.dataset
 RESULTS["wall_s"]["Ca_f=0.015"] = time.perf_counter() - t0
-print(f"Ca_f = 0.015: {res_sub.status} at t = {res_sub.t_final:.3g}, {ds_sub.attrs['num_steps']} steps, "
-      f"{time.perf_counter() - t0:.1f} s (compiling {res_sub.compile_time_s:.1f} s)")
+print(
+    f"Ca_f = 0.015: {res_sub.status} at t = {res_sub.t_final:.3g}, {ds_sub.attrs['num_steps']} steps, "
+    f"{time.perf_counter() - t0:.1f} s (compiling {res_sub.compile_time_s:.1f} s)"
+)
 
 for key, res, ds in (("extensional_Ca0.1", res_open, ds_open), ("extensional_Ca0.015", res_sub, ds_sub)):
     area = ds["area_change_percent"].values
@@ -231,11 +234,12 @@ for ax, i in zip(np.atleast_1d(axes), idx):
     speeds.append(np.hypot(grid.u_y, grid.u_r))
 show(fig, "streamlines")
 speed = np.concatenate([s.ravel() for s in speeds])
-RESULTS["flow_field"] = {"finite_fraction": float(np.mean(np.isfinite(speed))),
-                         "max_speed": float(np.nanmax(speed))}
+RESULTS["flow_field"] = {"finite_fraction": float(np.mean(np.isfinite(speed))), "max_speed": float(np.nanmax(speed))}
 RESULTS["wall_s"]["flow_field"] = time.perf_counter() - t0
-print(f"flow field on {speed.size} points ({100 * np.mean(np.isfinite(speed)):.0f} % off the membrane), "
-      f"max |u| = {np.nanmax(speed):.3g}, {time.perf_counter() - t0:.1f} s")
+print(
+    f"flow field on {speed.size} points ({100 * np.mean(np.isfinite(speed)):.0f} % off the membrane), "
+    f"max |u| = {np.nanmax(speed):.3g}, {time.perf_counter() - t0:.1f} s"
+)
 
 # %% [markdown]
 # ## 4. Red blood cell in an AC electric field: V_m along the arc length
@@ -247,7 +251,7 @@ print(f"flow field on {speed.size} points ({100 * np.mean(np.isfinite(speed)):.0
 # is t_H. The potential is in units of E₀a; shown is the amplitude |V_m| of the periodic
 # state, which is largest at the poles (facing the field) and vanishes at the equator, as in
 # the paper's `fig:vmrbc` b. The field pulls the cell along its axis: D rises from −0.51
-# toward the steady −0.32 (N = 24, `docs/paper_electric.md`), where the area has changed by
+# toward the steady −0.32 (N = 24, `benchmarks/reports/paper_electric.md`), where the area has changed by
 # −5.7 % (the paper: 4.7 %). The Ca_e = 1 scenes are not used here: at N = 24 their runs
 # became unstable (see that document).
 
@@ -257,8 +261,10 @@ sc_ac = scene("rbc_ac_C1_Ca0.5.toml", n=N_DISCOCYTE, t_end=20.0, save_every=5.0)
 res_ac = run_scene(sc_ac)
 ds_ac = res_ac.dataset
 RESULTS["wall_s"]["ac_field"] = time.perf_counter() - t0
-print(f"AC, Ca_e = 0.5: {res_ac.status} at t = {res_ac.t_final:.3g}, {time.perf_counter() - t0:.1f} s "
-      f"(compiling {res_ac.compile_time_s:.1f} s)")
+print(
+    f"AC, Ca_e = 0.5: {res_ac.status} at t = {res_ac.t_final:.3g}, {time.perf_counter() - t0:.1f} s "
+    f"(compiling {res_ac.compile_time_s:.1f} s)"
+)
 vm = ds_ac["transmembrane_potential"].values
 RESULTS["ac_field"] = {
     "status": res_ac.status,
@@ -278,9 +284,12 @@ axes[0].set_title("RBC, AC field, C = 1, Ca_e = 0.5 (fig:rbc a)")
 styles = figures.PAPER_STYLES
 for j, i in enumerate(figures.time_indices(ds_ac, [5, 10, 20])):
     ls, c = styles[(j + 1) % len(styles)]
-    axes[1].plot(ds_ac["arc_length"].values[i], vm[i], linestyle=ls, color=c,
-                 label=f"t = {float(ds_ac['time'].values[i]):.3g}")
-axes[1].set(xlabel="arc length s / a", ylabel="amplitude |V_m| / (E_0 a)", title="transmembrane potential (fig:vmrbc b)")
+    axes[1].plot(
+        ds_ac["arc_length"].values[i], vm[i], linestyle=ls, color=c, label=f"t = {float(ds_ac['time'].values[i]):.3g}"
+    )
+axes[1].set(
+    xlabel="arc length s / a", ylabel="amplitude |V_m| / (E_0 a)", title="transmembrane potential (fig:vmrbc b)"
+)
 axes[1].legend(fontsize=8)
 figures.plot_tensions(axes[2], ds_ac, ds_ac.sizes["time"] - 1)
 show(fig, "ac_field_vm")

@@ -61,8 +61,18 @@ def test_run_writes_the_result_and_the_shape_figure(tmp_path):
     assert f"wrote {nc}" in res.output
     with xr.open_dataset(nc) as ds:
         np.testing.assert_allclose(ds["time"].values, [0.0, 0.5, 1.0])
-        for v in ("r", "y", "arc_length", "tension_s", "tension_phi", "tension_mean", "deformation",
-                  "area_change_percent", "volume_drift", "spectral_tail"):
+        for v in (
+            "r",
+            "y",
+            "arc_length",
+            "tension_s",
+            "tension_phi",
+            "tension_mean",
+            "deformation",
+            "area_change_percent",
+            "volume_drift",
+            "spectral_tail",
+        ):
             assert v in ds and np.all(np.isfinite(ds[v].values)), v
         assert ds.attrs["status"] == "end_time" and '"law": "drop"' in ds.attrs["scene"]
     _png_ok(png)
@@ -115,19 +125,30 @@ def test_info_prints_groups_and_time_scales():
     assert "electric" not in plain and "t_e =" not in plain  # a flow scene says nothing of fields
     # an electric scene: its groups, the time unit t_e and the electric time scales
     dc = _invoke("info", EXAMPLES / "dc_sigma0.1_Ca0.02.toml").output
-    for text in ("DC electric field", "electric.Ca_e            0.02         given", "electric.sigma_r         0.1",
-                 "time scales (time unit t_e", "t_cap = Cm (1/2 + 1/sigma_r) t_e (paper 2.3)          525 t_e",
-                 "t_MW = (2 + eps_r)/(2 + sigma_r) t_e"):
+    for text in (
+        "DC electric field",
+        "electric.Ca_e            0.02         given",
+        "electric.sigma_r         0.1",
+        "time scales (time unit t_e",
+        "t_cap = Cm (1/2 + 1/sigma_r) t_e (paper 2.3)          525 t_e",
+        "t_MW = (2 + eps_r)/(2 + sigma_r) t_e",
+    ):
         assert text in dc, text
 
 
 def _fake_dataset(pressure: bool, vm: bool = False):
     k, n1 = 4, 17
     th = np.linspace(0, np.pi, n1)
-    cols = {"r": np.stack([np.sin(th)] * k), "y": np.stack([(1 + 0.1 * i) * np.cos(th) for i in range(k)]),
-            "arc_length": np.stack([th] * k), "tension_s": np.stack([0.1 * i * np.cos(th) for i in range(k)]),
-            "tension_phi": np.zeros((k, n1)), "tension_mean": np.zeros((k, n1)),
-            "deformation": np.linspace(0, 0.1, k), "area_change_percent": np.linspace(0, 2, k)}
+    cols = {
+        "r": np.stack([np.sin(th)] * k),
+        "y": np.stack([(1 + 0.1 * i) * np.cos(th) for i in range(k)]),
+        "arc_length": np.stack([th] * k),
+        "tension_s": np.stack([0.1 * i * np.cos(th) for i in range(k)]),
+        "tension_phi": np.zeros((k, n1)),
+        "tension_mean": np.zeros((k, n1)),
+        "deformation": np.linspace(0, 0.1, k),
+        "area_change_percent": np.linspace(0, 2, k),
+    }
     if pressure:
         cols |= {"pressure_in": np.ones((k, n1)), "pressure_out": np.stack([np.cos(th)] * k)}
     if vm:
@@ -166,6 +187,7 @@ def test_help_and_the_installed_entry_point(tmp_path):
     assert cli.main(["info", str(EXAMPLES / "discocyte_extensional.toml")]) == 0
     assert cli.main(["info", str(tmp_path / "missing.toml")]) == 2
     exe = shutil.which("capjax") or pytest.skip("capjax entry point not installed")
-    p = subprocess.run([exe, "info", str(EXAMPLES / "discocyte_extensional.toml")], capture_output=True, text=True,
-                       timeout=120)
+    p = subprocess.run(
+        [exe, "info", str(EXAMPLES / "discocyte_extensional.toml")], capture_output=True, text=True, timeout=120
+    )
     assert p.returncode == 0 and "flow.Ca_f" in p.stdout

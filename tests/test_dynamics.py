@@ -7,14 +7,15 @@ import numpy as np
 import pytest
 
 import capjax
-from capjax.integrate.solve import simulate
+from capjax.integrate import SolveOptions, simulate, solver_from_name
 
 
 def _model(n=12, ca=0.02, C=1.0, shape="sphere", law=None, lam=1.0, bending=None, conserve_volume=False):
     r, y = capjax.sphere(n) if shape == "sphere" else capjax.evans_fung(n)
     law = capjax.Skalak.from_young(1.0, C) if law is None else law
-    return capjax.CapsuleModel.create(r, y, law, capjax.Extensional(ca), bending, viscosity_ratio=lam,
-                                      conserve_volume=conserve_volume)
+    return capjax.CapsuleModel.create(
+        r, y, law, capjax.Extensional(ca), bending, viscosity_ratio=lam, conserve_volume=conserve_volume
+    )
 
 
 def test_volume_conserved_discocyte():
@@ -22,7 +23,7 @@ def test_volume_conserved_discocyte():
     # volume drift measures the quadrature error only. Discocyte, Ca_f = 0.1, t in [0, 5]:
     # measured 1.3e-5 at N = 48 (4e-4 at N = 24, where the rim is under-resolved).
     model = _model(48, 0.1, shape="discocyte", bending=capjax.Bending(1e-3), conserve_volume=False)
-    traj = eqx.filter_jit(simulate)(model, 5.0, jnp.array([1.0, 2.5]), steady_tol=None)
+    traj = eqx.filter_jit(simulate)(model, 5.0, jnp.array([1.0, 2.5]), options=SolveOptions(steady_tol=None))
     assert traj.status() == "end_time"
     v0 = float(capjax.volume(capjax.geometry(model.rest.r, model.rest.y)))
     v1 = float(capjax.volume(capjax.geometry(traj.state_final.r, traj.state_final.y)))
@@ -35,7 +36,7 @@ def test_poles_merging_is_a_named_event_with_trajectory_kept():
     # the default volume limit it would stop as volume_lost; the limit is raised to test the pole event
     r, y = capjax.evans_fung(16)
     model = capjax.CapsuleModel.create(r, y, capjax.ConstantTension(0.2), capjax.Extensional(-0.5))
-    traj = eqx.filter_jit(simulate)(model, 50.0, jnp.linspace(0.1, 50.0, 20), volume_limit=0.5)
+    traj = eqx.filter_jit(simulate)(model, 50.0, jnp.linspace(0.1, 50.0, 20), options=SolveOptions(volume_limit=0.5))
     assert traj.status() == "poles_merging"
     assert "poles approached" in traj.diagnosis()
     valid = np.isfinite(np.asarray(traj.ts))
@@ -49,7 +50,7 @@ def test_batch_of_capillary_numbers_is_one_vmapped_solve():
 
     def final_d(ca):
         model = _model(12, ca)
-        traj = simulate(model, 3.0, None, steady_tol=None)
+        traj = simulate(model, 3.0, None, options=SolveOptions(steady_tol=None))
         return capjax.deformation(traj.state_final.r, traj.state_final.y)
 
     batch = jax.jit(jax.vmap(final_d))(cas)
@@ -60,8 +61,10 @@ def test_batch_of_capillary_numbers_is_one_vmapped_solve():
 
 def test_fixed_step_euler_baseline_agrees():
     model = _model(12, 0.02)
-    tsit = simulate(model, 2.0, None, steady_tol=None, rtol=1e-9, atol=1e-11)
-    euler = simulate(model, 2.0, None, solver="euler", dt0=2e-3, steady_tol=None)
+    tsit = simulate(model, 2.0, None, options=SolveOptions(steady_tol=None, rtol=1e-9, atol=1e-11))
+    euler = simulate(
+        model, 2.0, None, options=SolveOptions(solver=solver_from_name("euler"), dt0=2e-3, steady_tol=None)
+    )
     d_t = float(capjax.deformation(tsit.state_final.r, tsit.state_final.y))
     d_e = float(capjax.deformation(euler.state_final.r, euler.state_final.y))
     # first-order Euler at dt = 2e-3: relative error O(dt / tau) ~ 1e-3
@@ -75,7 +78,9 @@ def test_gradient_of_deformation_matches_central_differences():
     def d_of(params):
         ca, c = params
         model = _model(12, ca, C=c)
-        traj = simulate(model, 40.0, None, steady_tol=None, rtol=1e-10, atol=1e-12, max_steps=4000)
+        traj = simulate(
+            model, 40.0, None, options=SolveOptions(steady_tol=None, rtol=1e-10, atol=1e-12, max_steps=4000)
+        )
         return capjax.deformation(traj.state_final.r, traj.state_final.y)
 
     p = jnp.array([0.02, 2.0])
@@ -94,17 +99,17 @@ def test_bad_run_controls_are_named():
     with pytest.raises(ValueError, match="t1"):
         simulate(model, -1.0)
     with pytest.raises(ValueError, match="solver"):
-        simulate(model, 1.0, solver="rk4")
+        solver_from_name("rk4")
     with pytest.raises(ValueError, match="dt0"):
-        simulate(model, 1.0, solver="euler")
+        SolveOptions(solver=solver_from_name("euler"))
 
 
 def test_lost_resolution_is_detected_by_the_spectral_tail():
-    from capjax.integrate import events
+    from capjax.integrate import Status, events
 
     r, y = capjax.sphere(24)
     conds = events.make_conditions(lambda t, s, a: s, 1e-6, 0.05, 0.05)
-    unresolved = conds[events.REASONS.index(events.RESOLUTION_LOST)]
+    unresolved = conds[Status.resolution_lost]
     theta = jnp.pi * jnp.arange(25) / 24
     smooth = capjax.State(r=r, y=y)
     # a node-scale wrinkle (the k = N - 2 mode) of 1 % amplitude has a top quarter ~1e-2 of the
@@ -113,30 +118,34 @@ def test_lost_resolution_is_detected_by_the_spectral_tail():
     # drop of the test above reaches 0.62 as its poles merge, and is reported as poles merging
     wrinkled = capjax.State(r=r * (1 + 0.01 * jnp.cos(22 * theta)), y=y)
     assert not bool(unresolved(0.0, smooth, None))
-    assert bool(events.make_conditions(lambda t, s, a: s, 1e-6, 0.05, 0.05, resolution_limit=5e-3)[4](0.0, wrinkled, None))
-    assert events.DIAGNOSIS[events.RESOLUTION_LOST]
+    assert bool(
+        events.make_conditions(lambda t, s, a: s, 1e-6, 0.05, 0.05, resolution_limit=5e-3)[Status.resolution_lost](
+            0.0, wrinkled, None
+        )
+    )
+    assert Status.resolution_lost.message
 
 
 def test_lost_volume_is_a_named_stop():
-    from capjax.integrate import events
+    from capjax.integrate import Status, events
 
     r, y = capjax.sphere(16)
     v0 = 4.0 * np.pi / 3.0
-    cond = events.make_conditions(lambda t, s, a: s, 1e-6, 0.05, 0.05, volume0=v0)[events.REASONS.index(events.VOLUME_LOST)]
+    cond = events.make_conditions(lambda t, s, a: s, 1e-6, 0.05, 0.05, volume0=v0)[Status.volume_lost]
     # the volume is conserved by the physics: the default limit, 5 %, lies between the drift of
     # resolved runs (1e-5 to 1e-2) and that of under-resolved ones that still look plausible
-    # (14-38 %, docs/stiff_matrix.md)
+    # (14-38 %, benchmarks/reports/stiff_matrix.md)
     assert not bool(cond(0.0, capjax.State(r=r * 1.02, y=y), None))  # V = 1.0404 V0
     assert bool(cond(0.0, capjax.State(r=r * 1.03, y=y), None))  # V = 1.0609 V0
-    assert "volume" in events.DIAGNOSIS[events.VOLUME_LOST]
+    assert "volume" in Status.volume_lost.message
 
 
 def test_under_resolved_run_stops_as_volume_lost_not_a_wrong_shape():
-    # docs/stiff_matrix.md: a sphere at Ca_f = 0.1 at N = 16 ran to its end time with the volume
+    # benchmarks/reports/stiff_matrix.md: a sphere at Ca_f = 0.1 at N = 16 ran to its end time with the volume
     # 14 % up (a plausible, wrong shape); N = 24 is steady with a drift of 2.4e-4. Without the
     # net-flux correction the volume stop names the failure (N = 12)...
     model = _model(12, 0.1, conserve_volume=False)
-    traj = eqx.filter_jit(simulate)(model, 60.0, jnp.linspace(1.0, 60.0, 12), max_steps=4000)
+    traj = eqx.filter_jit(simulate)(model, 60.0, jnp.linspace(1.0, 60.0, 12), options=SolveOptions(max_steps=4000))
     assert traj.status() == "volume_lost", traj.status()
     v = capjax.volume(capjax.geometry(traj.state_final.r, traj.state_final.y))
     assert abs(float(v) / model.rest_volume - 1.0) > 0.05
@@ -147,7 +156,7 @@ def test_net_flux_correction_keeps_an_under_resolved_run_on_the_resolved_answer(
     # conserved, and its D within 0.3 % of the N = 24 value 0.4692 (measured 0.4686 at t = 27.6;
     # without the correction: no steady state, D = 0.457 and +5 % volume at t = 300)
     model = _model(16, 0.1, bending=capjax.Bending(1e-3), conserve_volume=True)
-    traj = eqx.filter_jit(simulate)(model, 300.0, None, steady_tol=1e-5, max_steps=6000)
+    traj = eqx.filter_jit(simulate)(model, 300.0, None, options=SolveOptions(steady_tol=1e-5, max_steps=6000))
     assert traj.status() == "steady_state"
     g = capjax.geometry(traj.state_final.r, traj.state_final.y)
     assert abs(float(capjax.volume(g)) / model.rest_volume - 1.0) < 1e-3

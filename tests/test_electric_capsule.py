@@ -6,14 +6,17 @@ paper's statement that a sphere's steady deformation does not depend on sigma_r.
 """
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
 
 import capjax
 from capjax import theory
 from capjax.electrostatics.applied import ElectricField
-from capjax.electrostatics.charging import ChargeState, MembraneElectrics
-from capjax.integrate.solve import simulate
+from capjax.electrostatics.charging import ChargeState, FullCharging, MembraneElectrics, SimplifiedCharging
+from capjax.integrate import SolveOptions, simulate
+from capjax.scene import Scene
 
 
 def _model(ca_e, sigma_r, n=12, capacitance=50.0, **field):
@@ -23,8 +26,12 @@ def _model(ca_e, sigma_r, n=12, capacitance=50.0, **field):
 
 
 def _steady(model, t1=300.0):
-    traj = eqx.filter_jit(simulate)(model, t1, None, rtol=1e-8, atol=1e-10, steady_tol=1e-4 * float(model.electric.capillary),
-                                    max_steps=50000)
+    traj = eqx.filter_jit(simulate)(
+        model,
+        t1,
+        None,
+        options=SolveOptions(rtol=1e-8, atol=1e-10, steady_tol=1e-4 * float(model.electric.capillary), max_steps=50000),
+    )
     assert traj.status() == "steady_state", traj.diagnosis()
     return traj
 
@@ -33,8 +40,10 @@ def test_dc_steady_deformation_against_small_deformation_theory_for_any_sigma_r(
     # quasi-static DC steady state at every shape (periodic mode, omega = 0)
     slopes = {}
     for sigma_r in (0.1, 10.0):
-        d = [float(capjax.deformation(*(lambda s: (s.r, s.y))(_steady(_model(ca, sigma_r, periodic=True)).state_final)))
-             for ca in (0.01, 0.02)]
+        d = [
+            float(capjax.deformation(*(lambda s: (s.r, s.y))(_steady(_model(ca, sigma_r, periodic=True)).state_final)))
+            for ca in (0.01, 0.02)
+        ]
         slopes[sigma_r] = 2 * d[0] / 0.01 - d[1] / 0.02  # Richardson: removes the O(Ca_e^2) term
     expected = theory.capsule_dc_steady_deformation_slope(0.5)  # Skalak C = 1: nu = 1/2
     # spectral error at N = 12 on a near-sphere ~1e-8; steady tolerance 1e-4 Ca_e on a rate ~0.1:
@@ -48,7 +57,7 @@ def test_dc_steady_deformation_against_small_deformation_theory_for_any_sigma_r(
 def test_integrated_charging_reaches_the_quasi_static_dc_state():
     # a fast-charging membrane (C_m = 2: t_cap = 1.2 t_e) so that the coupled solve is short
     ca = 0.02
-    full = _steady(_model(ca, 10.0, capacitance=2.0, charging="full"), t1=500.0)
+    full = _steady(_model(ca, 10.0, capacitance=2.0, charging=FullCharging()), t1=500.0)
     quasi = _steady(_model(ca, 10.0, capacitance=2.0, periodic=True))
     assert isinstance(full.state_final.charge, ChargeState)
     d_full = float(capjax.deformation(full.state_final.r, full.state_final.y))
@@ -57,15 +66,17 @@ def test_integrated_charging_reaches_the_quasi_static_dc_state():
     assert abs(d_full / d_quasi - 1) < 3e-3, (d_full, d_quasi)
     # at steady state the membrane carries no normal current: E_ne = G_m V_m = 0
     tr = full.state_final
-    model = _model(ca, 10.0, capacitance=2.0, charging="full")
+    model = _model(ca, 10.0, capacitance=2.0, charging=FullCharging())
     fields = model.tractions(tr).fields
-    assert float(jnp.max(jnp.abs(fields.normal_field_out))) < 1e-2 * float(jnp.max(jnp.abs(fields.tangential_field_out)))
+    assert float(jnp.max(jnp.abs(fields.normal_field_out))) < 1e-2 * float(
+        jnp.max(jnp.abs(fields.tangential_field_out))
+    )
 
 
 def test_simplified_and_full_charging_share_the_steady_state():
     ca = 0.02
-    simp = _steady(_model(ca, 10.0, capacitance=2.0, charging="simplified"), t1=500.0)
-    full = _steady(_model(ca, 10.0, capacitance=2.0, charging="full"), t1=500.0)
+    simp = _steady(_model(ca, 10.0, capacitance=2.0, charging=SimplifiedCharging()), t1=500.0)
+    full = _steady(_model(ca, 10.0, capacitance=2.0, charging=FullCharging()), t1=500.0)
     d = [float(capjax.deformation(t.state_final.r, t.state_final.y)) for t in (simp, full)]
     assert abs(d[0] / d[1] - 1) < 3e-3, d
 
@@ -74,10 +85,8 @@ def test_a_flow_scene_carries_no_charge_and_compiles_no_electrostatics():
     r, y = capjax.sphere(8)
     model = capjax.CapsuleModel.create(r, y, capjax.Skalak.from_young(1.0, 1.0), capjax.Extensional(0.05))
     assert model.initial_state().charge is None
-    import jax
-
     jaxpr = str(jax.make_jaxpr(lambda s: model.vector_field(0.0, s))(model.initial_state()))
-    e_model = _model(0.05, 10.0, n=8, charging="full")
+    e_model = _model(0.05, 10.0, n=8, charging=FullCharging())
     e_jaxpr = str(jax.make_jaxpr(lambda s: e_model.vector_field(0.0, s))(e_model.initial_state()))
     # the electric solve adds dense Laplace operators and a block solve: a much longer program
     assert len(e_jaxpr) > 1.3 * len(jaxpr)
@@ -86,7 +95,46 @@ def test_a_flow_scene_carries_no_charge_and_compiles_no_electrostatics():
 def test_bad_electric_parameters_are_named():
     with pytest.raises(ValueError, match="electric.sigma_r"):
         ElectricField(0.1, MembraneElectrics(-1.0, 50.0))
-    with pytest.raises(ValueError, match="electric.charging"):
-        ElectricField(0.1, MembraneElectrics(1.0, 50.0), charging="fast")
+    with pytest.raises(TypeError, match="electric.charging"):
+        ElectricField(0.1, MembraneElectrics(1.0, 50.0), charging="fast")  # the names are for scene files
     with pytest.raises(ValueError, match="electric.Cm"):
         ElectricField(0.1, MembraneElectrics(1.0, 0.0))
+    with pytest.raises(ValueError, match="a DC field has omega=None"):
+        ElectricField(0.1, MembraneElectrics(1.0, 50.0), omega=0.0)
+
+
+def test_dc_and_ac_fields_keep_their_variant_under_jit_and_vmap_over_omega():
+    # DC or AC is the field's structure (omega None or a number), not a value: traced, a DC field
+    # stays DC. Before, a traced omega = 0 took the AC branch and halved the Maxwell traction (a
+    # steady D of 0.0038 instead of 0.0075 at C = 1, Ca_e = 0.01).
+    r, y = capjax.sphere(8)
+    params = MembraneElectrics(10.0, 50.0, 1.0, 0.0)
+    law = capjax.Skalak.from_young(1.0, 1.0)
+    dc = Scene.from_dict(
+        {
+            "shape": {"kind": "sphere", "n": 8},
+            "membrane": {"kappa_b": 0.0},
+            "electric": {"Ca_e": 0.01, "sigma_r": 10.0, "Cm": 50.0, "omega": 0.0, "periodic": True},
+        }
+    ).build()
+    assert dc.electric.dc and dc.electric.omega is None  # the scene's omega = 0, read once
+    state = dc.initial_state()
+
+    def traction(model):  # the load at the rest shape: the Maxwell traction alone
+        return model.tractions(state).jump
+
+    eager = traction(dc)
+    traced = jax.tree.map(lambda x: jnp.asarray(x) if isinstance(x, float) and not isinstance(x, bool) else x, dc)
+    np.testing.assert_allclose(eqx.filter_jit(traction)(traced), eager, rtol=0, atol=1e-15)
+    # an AC field vmapped over omega equals the concrete fields one by one, and tends to half the DC
+    # traction as omega -> 0 (<cos^2> = 1/2)
+    omegas = jnp.asarray([1e-9, 0.05, 2.0])
+
+    def ac(w):
+        return capjax.CapsuleModel.create(r, y, law, electric=ElectricField(0.01, params, omega=w, periodic=True))
+
+    batched = jax.jit(jax.vmap(lambda w: traction(ac(w))))(omegas)
+    for w, b in zip(omegas, batched):
+        np.testing.assert_allclose(b, traction(ac(float(w))), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(batched[0], 0.5 * eager, rtol=0, atol=1e-12 * float(jnp.max(jnp.abs(eager))))
+    assert float(jnp.max(jnp.abs(batched[2] - batched[0]))) > 1e-3 * float(jnp.max(jnp.abs(eager)))  # omega acts

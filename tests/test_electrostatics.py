@@ -6,7 +6,6 @@ Operators are built once per shape under jit with the quadrature plan as an argu
 import functools
 
 import diffrax as dfx
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -43,7 +42,7 @@ def test_sphere_operators_are_diagonal_in_legendre_modes():
     n, a = 32, 1.3
     ops = _ops(n, "sphere", a)
     th = _theta(n)
-    for l in range(5):
+    for l in range(5):  # noqa: E741  (the Legendre degree l of the comment)
         p = eval_legendre(l, np.cos(th))
         k = -1.0 / (2 * (2 * l + 1))
         np.testing.assert_allclose(ops.single_layer @ p, a / (2 * l + 1) * p, atol=1e-11)
@@ -217,7 +216,8 @@ def test_gradients_match_central_differences():
     # (odd, even: poles stay on the axis; symmetric about the equator, so J changes at first order)
     # by forward-mode AD through the kernels, quadrature and solves (discocyte, N = 16), against
     # central differences with h = 1e-5 (truncation ~ h^2 ~ 1e-10 relative, round-off ~1e-11).
-    # Measured 6e-11 (sigma_r) and 6e-12 (shape) relative. Tolerance 1e-7. (Reverse mode through the shape: the slow test below.)
+    # Measured 6e-11 (sigma_r) and 6e-12 (shape) relative. Tolerance 1e-7.
+    # (Reverse mode through the shape: the slow test below.)
     n = 16
     r0, y0 = (jnp.asarray(a) for a in shapes.evans_fung(n))
     plan = quadrature.build_plan(n)
@@ -263,8 +263,16 @@ def test_reverse_mode_shape_gradient_finite_at_poles_and_exact():
 
 def _integrate(rhs, y0, t1, ts, args, rtol=1e-11, atol=1e-12):
     sol = dfx.diffeqsolve(
-        dfx.ODETerm(rhs), dfx.Tsit5(), 0.0, t1, 0.01, y0, args=args,
-        saveat=dfx.SaveAt(ts=ts), stepsize_controller=dfx.PIDController(rtol=rtol, atol=atol), max_steps=20000,
+        dfx.ODETerm(rhs),
+        dfx.Tsit5(),
+        0.0,
+        t1,
+        0.01,
+        y0,
+        args=args,
+        saveat=dfx.SaveAt(ts=ts),
+        stepsize_controller=dfx.PIDController(rtol=rtol, atol=atol),
+        max_steps=20000,
     )
     return sol.ys
 
@@ -329,11 +337,16 @@ def test_ac_amplitude_against_schwan():
     params = es.MembraneElectrics(conductivity_ratio=3.0, capacitance=5.0, permittivity_ratio=0.5, conductance=0.1)
     omegas = jnp.array([0.0, 0.01, 0.1, 0.3, 1.0, 3.0, 30.0])
     for relax, eps in ((False, None), (True, 0.5)):
-        vm = jax.jit(jax.vmap(lambda w: es.periodic_state(ops, w, params, relaxation=relax).transmembrane_potential))(omegas)
+        # the closure is traced and called within this iteration
+        vm = jax.jit(
+            jax.vmap(lambda w: es.periodic_state(ops, w, params, relaxation=relax).transmembrane_potential)  # noqa: B023
+        )(omegas)
         ref = T.schwan_ac_amplitude(np.asarray(omegas), 5.0, 3.0, 0.1, eps_r=eps, a=a)
         np.testing.assert_allclose(vm, ref[:, None] * np.cos(th)[None, :], atol=1e-10)
     steady = es.steady_state(ops, params)
-    np.testing.assert_allclose(steady.transmembrane_potential, T.schwan_steady_amplitude(3.0, 0.1, a) * np.cos(th), atol=1e-10)
+    np.testing.assert_allclose(
+        steady.transmembrane_potential, T.schwan_steady_amplitude(3.0, 0.1, a) * np.cos(th), atol=1e-10
+    )
     # a non-conducting membrane at DC: the free uniform mode is fixed at 0, V_m = 3a/2 cos
     p0 = es.MembraneElectrics(conductivity_ratio=3.0, capacitance=5.0)
     np.testing.assert_allclose(es.steady_state(ops, p0).transmembrane_potential, 1.5 * a * np.cos(th), atol=1e-10)
@@ -357,7 +370,9 @@ def _cycle_average_from_time_integration(relaxation):
         else:
             rhs = lambda t, vm, args: es.dvm_dt(ops, vm, jnp.cos(omega * t), params)
             vms = _integrate(rhs, jnp.zeros(n + 1), t1, ts, None)
-            fields = jax.vmap(lambda vm, t: es.fields_given_potential(ops, vm, params.conductivity_ratio, jnp.cos(omega * t)))(vms, ts)
+            fields = jax.vmap(
+                lambda vm, t: es.fields_given_potential(ops, vm, params.conductivity_ratio, jnp.cos(omega * t))
+            )(vms, ts)
         tn, tt = jax.vmap(lambda f: es.maxwell_stress(f, 0.6))(fields)
         return fields.transmembrane_potential, tn.mean(0), tt.mean(0)
 

@@ -189,7 +189,7 @@ def test_jit_vmap():
         np.testing.assert_allclose(jax.jit(f)(m), f(m), rtol=2 * EPS)
         np.testing.assert_allclose(jax.vmap(f)(m), f(m), rtol=2 * EPS)
         g1 = jax.jit(jax.vmap(jax.grad(f)))(m)
-        g2 = jax.grad(lambda x: f(x).sum())(m)
+        g2 = jax.grad(lambda x: f(x).sum())(m)  # noqa: B023  (called at once)
         assert np.all(np.isfinite(g1))
         # Different evaluation order (vmap-of-grad vs grad-of-sum): measured 1.4e-15.
         np.testing.assert_allclose(g1, g2, rtol=1e-14)
@@ -285,9 +285,9 @@ def test_ring_phi_identity_random_geometry():
             ours = 4 * J / a2 ** (n / 2)
             for k in range(4):
 
-                def f(phi):
-                    R2 = xh**2 + s**2 + s0**2 - 2 * s * s0 * np.cos(phi)
-                    return np.cos(phi) ** k * R2 ** (-n / 2)
+                def f(phi):  # integrated by quad within this iteration
+                    R2 = xh**2 + s**2 + s0**2 - 2 * s * s0 * np.cos(phi)  # noqa: B023
+                    return np.cos(phi) ** k * R2 ** (-n / 2)  # noqa: B023
 
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", IntegrationWarning)
@@ -334,12 +334,14 @@ def test_ring_grads_finite(n):
     # dJ_{n,k}/dm at m = 0 is the exact series coefficient
     # a_{1,k} = pi/2 * (n/2) * sum_i C(k,i) 2^i (-1)^{k-i} (1/2)_{1+i}/(1+i)!  (to 2 ulp).
     g = [1.0, 0.5, 3 / 8, 5 / 16, 35 / 128]
-    a1 = [PI / 2 * n / 2 * sum(math.comb(k, i) * 2**i * (-1) ** (k - i) * g[1 + i] for i in range(k + 1))
-          for k in range(4)]
+    a1 = [
+        PI / 2 * n / 2 * sum(math.comb(k, i) * 2**i * (-1) ** (k - i) * g[1 + i] for i in range(k + 1))
+        for k in range(4)
+    ]
     np.testing.assert_allclose(dJ[0], a1, rtol=2 * EPS, atol=2 * EPS)
 
     def fd(vals, c):
-        blk = vals[ns + 9 * c: ns + 9 * (c + 1)]  # rows for offsets -4..4
+        blk = vals[ns + 9 * c : ns + 9 * (c + 1)]  # rows for offsets -4..4
         return sum(w * (blk[4 + j] - blk[4 - j]) for j, w in _FD8.items()) / h
 
     for c in range(len(centers)):

@@ -57,7 +57,9 @@ def test_translating_sphere_lambda1():
     h = a * np.pi / N
     jump = jnp.stack([0 * r, -1.5 * U / a + 0 * r], -1)
     u_s = jnp.stack([0 * r, U + 0 * r], -1)
-    pts = np.concatenate([_shell_points(a, [h, 2 * h, 0.5]), [[0.0, 2.0], [0.0, -1.7], [0.0, 0.4], [0.0, 0.0], [-0.6, 0.9]]])
+    pts = np.concatenate(
+        [_shell_points(a, [h, 2 * h, 0.5]), [[0.0, 2.0], [0.0, -1.7], [0.0, 0.4], [0.0, 0.0], [-0.6, 0.9]]]
+    )
     F = flow_field_from_densities(g, jump, u_s, pts)
     X = pts
     R = np.linalg.norm(X, axis=1)
@@ -86,10 +88,10 @@ def test_rigid_sphere_in_strain_disturbance_field():
     h = np.pi / N
     pts = _shell_points(1.0, [h, 3 * h, 0.4, 1.5])
     F = flow_field_from_densities(g, jump, 0 * jump, pts, 1.0, Extensional(e))
-    ux, us, p = theory.rigid_sphere_flow_extensional(pts[:, 1], pts[:, 0], e=e)
+    ur, uy, p = theory.rigid_sphere_flow_extensional(pts[:, 0], pts[:, 1], e=e)
     out = np.hypot(pts[:, 0], pts[:, 1]) > 1.0
-    np.testing.assert_allclose(F.velocity[:, 0], np.where(out, us, 0.0), atol=1e-10)
-    np.testing.assert_allclose(F.velocity[:, 1], np.where(out, ux, 0.0), atol=1e-10)
+    np.testing.assert_allclose(F.velocity[:, 0], np.where(out, ur, 0.0), atol=1e-10)
+    np.testing.assert_allclose(F.velocity[:, 1], np.where(out, uy, 0.0), atol=1e-10)
     np.testing.assert_allclose(F.pressure, np.where(out, p, 0.0), atol=1e-9)
 
 
@@ -157,7 +159,8 @@ def test_hadamard_rybczynski_drop_fields():
 
 
 class _QuadraticFlow(AbstractFarField):
-    r"""A Stokes flow regular in all space: $\mathbf u=k(5\rho^2\hat E\mathbf x-2\mathbf x\,q)$, $q=\mathbf x\cdot\hat E\cdot\mathbf x$,
+    r"""A Stokes flow regular in all space: $\mathbf u=k(5\rho^2\hat E\mathbf x-2\mathbf x\,q)$,
+    $q=\mathbf x\cdot\hat E\cdot\mathbf x$,
     $\hat E=\mathrm{diag}(-1,2)$ in (r, y), pressure $21kq$ (viscosity 1)."""
 
     k: float
@@ -170,14 +173,17 @@ class _QuadraticFlow(AbstractFarField):
         return 21.0 * self.k * (2 * y**2 - r**2)
 
     def strain_dot(self, r, y, n_r, n_y):
-        """$\\mathbf e\\cdot\\mathbf n$, $e_{ik}=k[3(x_k(\\hat E x)_i+x_i(\\hat E x)_k)+5\\rho^2\\hat E_{ik}-2\\delta_{ik}q]$."""
+        """$\\mathbf e\\cdot\\mathbf n$,
+        $e_{ik}=k[3(x_k(\\hat E x)_i+x_i(\\hat E x)_k)+5\\rho^2\\hat E_{ik}-2\\delta_{ik}q]$."""
         rho2, q = r**2 + y**2, 2 * y**2 - r**2
         ex = jnp.stack([-r, 2 * y], -1)
         x = jnp.stack([r, y], -1)
         n = jnp.stack([n_r, n_y], -1)
         xn = jnp.sum(x * n, -1, keepdims=True)
         exn = jnp.sum(ex * n, -1, keepdims=True)
-        return self.k * (3 * (ex * xn + x * exn) + 5 * rho2[:, None] * jnp.stack([-n_r, 2 * n_y], -1) - 2 * q[:, None] * n)
+        return self.k * (
+            3 * (ex * xn + x * exn) + 5 * rho2[:, None] * jnp.stack([-n_r, 2 * n_y], -1) - 2 * q[:, None] * n
+        )
 
 
 def test_capsule_invisible_in_quadratic_flow_discocyte():
@@ -368,3 +374,24 @@ def test_axis_gradients_match_the_off_axis_limit():
         off = np.asarray(jac(jnp.asarray([1e-7, y0])))
         np.testing.assert_allclose(on, off, atol=1e-6)
         assert abs(on[0, 0]) > 1e-3 and np.all(np.abs(on[1:, 0]) < 1e-12)
+
+
+def test_matched_viscosities_are_a_structural_choice_and_a_traced_lambda_gives_the_same_velocity():
+    # lambda = 1 (the single layer alone) is fixed where the model is built, from the number given
+    # (stored as None), never from a value that may be traced; a JAX array lambda keeps the general
+    # form (valid at lambda = 1 too, kappa = 0), so tracing it changes neither the velocity nor the variant
+    from capjax import CapsuleModel, Skalak
+
+    r, y = shapes.legendre_p2(12, -0.3)
+    law, far = Skalak.from_young(1.0, 1.0), Extensional(0.1)
+    for lam in (1.0, 5.0):
+        concrete = CapsuleModel.create(r, y, law, far, viscosity_ratio=lam)
+        assert (concrete.viscosity_ratio is None) == (lam == 1.0)
+        traced = CapsuleModel.create(r, y, law, far, viscosity_ratio=jnp.asarray(lam))
+        state = concrete.initial_state()
+        u = concrete.velocity(state)
+        np.testing.assert_allclose(eqx.filter_jit(type(concrete).velocity)(traced, state), u, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(jax.jit(type(concrete).velocity)(concrete, state), u, rtol=0, atol=1e-14)
+        if lam == 1.0:  # the matched model compiles no double layer; the traced 1 does
+            size = [len(str(jax.make_jaxpr(m.velocity)(state))) for m in (concrete, traced)]
+            assert size[0] < 0.8 * size[1], size

@@ -12,12 +12,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import central_gradient
 
 import capjax
-from conftest import central_gradient
+import inverse
+from inverse import derivative, noise, steady
 from inverse import fit as F
 from inverse import misfit as M
 from inverse import observe as O
+
+FORWARD, REVERSE, IMPLICIT = inverse.ForwardTrajectory(), inverse.ReverseTrajectory(), inverse.ImplicitSteady()
 
 # ---------------------------------------------------------------------------------------------
 # helpers
@@ -215,17 +219,17 @@ def test_padded_observation_gives_the_same_residuals_misfit_and_gradient():
 def test_failed_forward_solve_gives_a_large_constant_residual_not_a_crash():
     # t1 far too short for a steady state: ok is False, residuals are the constant, finite,
     # with zero derivative (Levenberg–Marquardt then rejects the step)
-    scene = F.ExtensionalFlowScene.create("sphere", 12, t1=0.5)
+    scene = inverse.ExtensionalFlowScene.create("sphere", 12, t1=0.5)
     x, y = O.synthetic_contour(*capjax.sphere(12), 60)
     obs = M.ObservedPoints.of(O.meridian_from_contour(O.contour_from_arrays(x, y, "um"), 0.02, axis=0.0))
 
     @eqx.filter_jit
     def res(th, sc, d):
-        return F.shape_residuals(sc, d, th, "forward")
+        return inverse.shape_residuals(sc, d, th, FORWARD)
 
     rho, st = res(jnp.asarray([0.02, 1.0]), scene, obs)
     assert not bool(st.ok)
-    assert np.all(np.asarray(rho) == F.FAILED_RESIDUAL)
+    assert np.all(np.asarray(rho) == derivative.FAILED_RESIDUAL)
 
 
 def test_residual_correlation_factor_is_one_for_white_noise_and_the_ar1_value_for_correlated_noise():
@@ -234,11 +238,11 @@ def test_residual_correlation_factor_is_one_for_white_noise_and_the_ar1_value_fo
     # summed over the ~10 lags that stay positive: 5 % on f, asserted 10 %.
     rng = np.random.default_rng(1)
     white = rng.normal(size=4000)
-    assert abs(F.residual_correlation_factor(white) - 1.0) < 0.05
+    assert abs(inverse.residual_correlation_factor(white) - 1.0) < 0.05
     ar = np.zeros(4000)
     for i in range(1, ar.size):
         ar[i] = 0.6 * ar[i - 1] + white[i]
-    assert abs(F.residual_correlation_factor(ar) / 2.0 - 1.0) < 0.1
+    assert abs(inverse.residual_correlation_factor(ar) / 2.0 - 1.0) < 0.1
 
 
 # ---------------------------------------------------------------------------------------------
@@ -252,13 +256,13 @@ def test_implicit_derivative_of_the_steady_shape_matches_central_differences():
     # (h = 1e-4 in log-parameters: truncation ~1e-8, Newton converged to 1e-13). Measured
     # 1e-8 relative; assert 1e-6. (At N = 12 the agreement is 1.1e-5: the filter-frozen top
     # modes, which the implicit derivative holds fixed, still creep during the trajectory.)
-    scene = F.ExtensionalFlowScene.create("sphere", 16)
+    scene = inverse.ExtensionalFlowScene.create("sphere", 16)
     rt, yt = _p2_meridian(32, 0.25)
     x, y = O.synthetic_contour(rt, yt, 80, radius_um=4.0)
     obs = M.ObservedPoints.of(O.meridian_from_contour(O.contour_from_arrays(x, y, "um"), 0.02))
     p = jnp.log(jnp.asarray([0.02, 1.0]))
-    f = eqx.filter_jit(lambda p, sc, d: F.shape_residuals(sc, d, jnp.exp(p))[0])
-    jac = eqx.filter_jit(lambda p, sc, d: jax.jacfwd(lambda q: F.shape_residuals(sc, d, jnp.exp(q))[0])(p))
+    f = eqx.filter_jit(lambda p, sc, d: inverse.shape_residuals(sc, d, jnp.exp(p))[0])
+    jac = eqx.filter_jit(lambda p, sc, d: jax.jacfwd(lambda q: inverse.shape_residuals(sc, d, jnp.exp(q))[0])(p))
     j = np.asarray(jac(p, scene, obs))
     h = 1e-4
     for k in range(2):
@@ -272,18 +276,20 @@ def test_forward_and_reverse_mode_through_the_trajectory_match_central_differenc
     # fixed horizon t1 = 40 (steady_tol=None: smooth in theta), rtol 1e-10: jacfwd with
     # diffrax.ForwardMode and jacrev with RecursiveCheckpointAdjoint of the residuals against
     # central differences (h = 1e-4: truncation 1e-8, solver noise 1e-10/h = 1e-6): 1e-4 relative.
-    scene = F.ExtensionalFlowScene.create("sphere", 12, t1=40.0, steady_tol=None, rtol=1e-10, atol=1e-12)
+    scene = inverse.ExtensionalFlowScene.create(
+        "sphere", 12, t1=40.0, options=capjax.SolveOptions(steady_tol=None, rtol=1e-10, atol=1e-12, max_steps=4000)
+    )
     rt, yt = _p2_meridian(32, 0.25)
     x, y = O.synthetic_contour(rt, yt, 80, radius_um=4.0)
     obs = M.ObservedPoints.of(O.meridian_from_contour(O.contour_from_arrays(x, y, "um"), 0.02))
     p = jnp.log(jnp.asarray([0.02, 1.0]))
 
     def res(q, sc, d, m):
-        return F.shape_residuals(sc, d, jnp.exp(q), m)[0]
+        return inverse.shape_residuals(sc, d, jnp.exp(q), m)[0]
 
-    jf = np.asarray(eqx.filter_jit(lambda p, sc, d: jax.jacfwd(res)(p, sc, d, "forward"))(p, scene, obs))
-    jr = np.asarray(eqx.filter_jit(lambda p, sc, d: jax.jacrev(res)(p, sc, d, "reverse"))(p, scene, obs))
-    f = eqx.filter_jit(lambda p, sc, d: res(p, sc, d, "forward"))
+    jf = np.asarray(eqx.filter_jit(lambda p, sc, d: jax.jacfwd(res)(p, sc, d, FORWARD))(p, scene, obs))
+    jr = np.asarray(eqx.filter_jit(lambda p, sc, d: jax.jacrev(res)(p, sc, d, REVERSE))(p, scene, obs))
+    f = eqx.filter_jit(lambda p, sc, d: res(p, sc, d, FORWARD))
     h = 1e-4
     for k in range(2):
         e = jnp.zeros(2).at[k].set(h)
@@ -298,25 +304,28 @@ def test_forward_and_reverse_mode_through_the_trajectory_match_central_differenc
 # recovery
 
 
-@pytest.mark.parametrize("kw, match", [
-    (dict(free=("E_s",)), r"free: unknown parameter 'E_s'; this scene has \('Ca_f', 'C'\)"),
-    (dict(free=()), "free: nothing to fit"),
-    (dict(starts=[{"Ca_f": -0.01}]), "starts: Ca_f must be positive"),
-    (dict(starts=[{"E_s": 1.0}]), "starts: unknown parameter 'E_s'"),
-])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(free=("E_s",)), r"free: unknown parameter 'E_s'; this scene has \('Ca_f', 'C'\)"),
+        (dict(free=()), "free: nothing to fit"),
+        (dict(starts=[{"Ca_f": -0.01}]), "starts: Ca_f must be positive"),
+        (dict(starts=[{"E_s": 1.0}]), "starts: unknown parameter 'E_s'"),
+    ],
+)
 def test_bad_fit_parameters_are_refused_before_any_compile(kw, match):
     x, y = O.synthetic_contour(*_p2_meridian(16, 0.1), 80)
     obs = O.meridian_from_contour(O.contour_from_arrays(x, y, "um"), 0.02, axis=0.0)
-    scene = F.ExtensionalFlowScene.create("sphere", 12)
+    scene = inverse.ExtensionalFlowScene.create("sphere", 12)
     with pytest.raises(ValueError, match=match):
         F.fit(obs, scene, **kw)
 
 
 def test_warm_start_is_refused_for_the_trajectory_methods_before_any_compile():
-    scene = F.ExtensionalFlowScene.create("sphere", 12)
-    warm = F.WarmStart(state=scene.base_model.initial_state(), valid=jnp.asarray(True))
+    scene = inverse.ExtensionalFlowScene.create("sphere", 12)
+    warm = inverse.WarmStart(state=scene.base_model.initial_state(), valid=jnp.asarray(True))
     with pytest.raises(ValueError, match="warm: only method 'implicit'"):
-        F.steady_state(scene, jnp.asarray([0.02, 1.0]), "forward", warm)
+        inverse.steady_state(scene, jnp.asarray([0.02, 1.0]), FORWARD, warm)
 
 
 @pytest.mark.slow
@@ -326,23 +335,25 @@ def test_warm_started_steady_state_is_the_trajectory_one_and_its_derivative_matc
     # shape (measured 2e-9 a apart: the filter-frozen top modes differ; assert 1e-7). Its implicit
     # derivative matches central differences of warm-started solves (h = 1e-4, as in the test of
     # the cold path above: assert 1e-6 relative). An invalid warm start falls back on the trajectory.
-    scene = F.ExtensionalFlowScene.create("sphere", 16)
-    solve = eqx.filter_jit(lambda th, sc, w: F.steady_state(sc, th, "implicit", w))
-    warm = F.WarmStart.of(solve(jnp.asarray([0.02, 1.0]), scene, None))
+    scene = inverse.ExtensionalFlowScene.create("sphere", 16)
+    solve = eqx.filter_jit(lambda th, sc, w: inverse.steady_state(sc, th, IMPLICIT, w))
+    warm = inverse.WarmStart.of(solve(jnp.asarray([0.02, 1.0]), scene, None))
     th = jnp.asarray([0.023, 1.0])
     cold, hot = solve(th, scene, None), solve(th, scene, warm)
     assert bool(cold.ok) and bool(hot.ok)
     assert int(hot.num_steps) == 0 < int(cold.num_steps)
     assert max(float(jnp.max(jnp.abs(hot.r - cold.r))), float(jnp.max(jnp.abs(hot.y - cold.y)))) < 1e-7
-    invalid = F.WarmStart(state=warm.state, valid=jnp.asarray(False))
+    invalid = inverse.WarmStart(state=warm.state, valid=jnp.asarray(False))
     assert int(solve(th, scene, invalid).num_steps) > 0
 
     rt, yt = _p2_meridian(32, 0.25)
     x, y = O.synthetic_contour(rt, yt, 80, radius_um=4.0)
     obs = M.ObservedPoints.of(O.meridian_from_contour(O.contour_from_arrays(x, y, "um"), 0.02))
     p = jnp.log(th)
-    f = eqx.filter_jit(lambda p, sc, d, w: F.shape_residuals(sc, d, jnp.exp(p), "implicit", w)[0])
-    jac = eqx.filter_jit(lambda p, sc, d, w: jax.jacfwd(lambda q: F.shape_residuals(sc, d, jnp.exp(q), "implicit", w)[0])(p))
+    f = eqx.filter_jit(lambda p, sc, d, w: inverse.shape_residuals(sc, d, jnp.exp(p), IMPLICIT, w)[0])
+    jac = eqx.filter_jit(
+        lambda p, sc, d, w: jax.jacfwd(lambda q: inverse.shape_residuals(sc, d, jnp.exp(q), IMPLICIT, w)[0])(p)
+    )
     j = np.asarray(jac(p, scene, obs, warm))
     h = 1e-4
     for k in range(2):
@@ -360,21 +371,24 @@ def test_steady_growth_rate_is_the_decay_rate_of_a_perturbation_along_the_slowes
     from capjax.capsule import State
 
     n = 12
-    scene = F.ExtensionalFlowScene.create("sphere", n)
+    scene = inverse.ExtensionalFlowScene.create("sphere", n)
     th = jnp.asarray([0.02, 1.0])
-    st = eqx.filter_jit(lambda th, sc: F.steady_state(sc, th))(th, scene)
-    growth = F.steady_growth_rate(scene, th, st.state)
-    ev, vec = np.linalg.eig(np.asarray(F._steady_jacobian(scene, th, st.state)))
+    st = eqx.filter_jit(lambda th, sc: inverse.steady_state(sc, th))(th, scene)
+    growth = inverse.steady_growth_rate(scene, th, st.state)
+    ev, vec = np.linalg.eig(np.asarray(steady.steady_jacobian(scene, th, st.state)))
     slow = [i for i in np.argsort(-ev.real) if abs(ev[i]) > 1e-4][0]
     assert growth == pytest.approx(ev[slow].real, rel=1e-12) and growth < 0
-    gauge = F._SpectralGauge.create(n, scene.base_model.filter_velocity, scene.freeze)
+    gauge = steady.SpectralGauge.create(n, scene.base_model.filter_velocity, scene.freeze)
     v = np.real(vec[:, slow])
     x0 = gauge.state(gauge.unknowns(st.state) + 3e-3 * jnp.asarray(v / np.abs(v).max()), st.state)
     model = scene.model(th)
     ts = np.linspace(0.0, 25.0, 26)
-    traj = capjax.simulate(model, 25.0, ts, state0=x0, rtol=1e-10, atol=1e-12, steady_tol=None)
+    traj = capjax.simulate(
+        model, 25.0, ts, state0=x0, options=capjax.SolveOptions(rtol=1e-10, atol=1e-12, steady_tol=None)
+    )
     rate = jax.vmap(lambda r, y: jnp.max(jnp.abs(model.vector_field(0.0, State(r=r, y=y)).r)))(
-        traj.states.r[:ts.size], traj.states.y[:ts.size])
+        traj.states.r[: ts.size], traj.states.y[: ts.size]
+    )
     sel = ts > 3
     slope = np.polyfit(ts[sel], np.log(np.asarray(rate)[sel]), 1)[0]
     assert slope == pytest.approx(growth, rel=0.03)
@@ -390,24 +404,37 @@ def test_an_under_resolved_rbc_steady_state_is_flagged_unstable():
     sc = capjax.Scene.from_toml(Path(__file__).resolve().parents[1] / "examples" / "rbc_ac_C10_Ca0.5.toml")
     rates = {}
     for n in (24, 32):
-        scene = F.FieldScene.create(sc.electric_field(), rest="discocyte", n=n, bending=capjax.Bending(sc.kappa_b),
-                                    kinematic_factor=sc.kinematic_factor_used())
+        scene = inverse.FieldScene.create(
+            sc.electric.field(),
+            rest="discocyte",
+            n=n,
+            bending=sc.membrane.bending(),
+            kinematic_factor=sc.kinematic_factor_used(),
+        )
         th = jnp.asarray([0.5, 10.0])
-        st = eqx.filter_jit(lambda th, sc: F.steady_state(sc, th))(th, scene)
+        st = eqx.filter_jit(lambda th, sc: inverse.steady_state(sc, th))(th, scene)
         assert bool(st.ok)
-        rates[n] = F.steady_growth_rate(scene, th, st.state)
-    assert rates[24] > F.UNSTABLE_RATE and rates[32] < 0, rates
+        rates[n] = inverse.steady_growth_rate(scene, th, st.state)
+    assert rates[24] > steady.UNSTABLE_RATE and rates[32] < 0, rates
 
 
 @pytest.fixture(scope="module")
 def synthetic_observation():
     # truth at N = 16 (Ca_f = 0.02, C = 1), traced at 140 contour points (not the node count),
     # axis at 20 degrees, noise 0.02 µm on a 4 µm cell (sigma / a = 0.005)
-    scene16 = F.ExtensionalFlowScene.create("sphere", 16)
-    st = eqx.filter_jit(lambda th, sc: F.steady_state(sc, th))(jnp.asarray([0.02, 1.0]), scene16)
+    scene16 = inverse.ExtensionalFlowScene.create("sphere", 16)
+    st = eqx.filter_jit(lambda th, sc: inverse.steady_state(sc, th))(jnp.asarray([0.02, 1.0]), scene16)
     assert bool(st.ok)
-    x, y = O.synthetic_contour(np.asarray(st.r), np.asarray(st.y), 140, radius_um=4.0, angle_deg=20.0,
-                               centre_um=(30.0, 40.0), noise_um=0.02, seed=3)
+    x, y = O.synthetic_contour(
+        np.asarray(st.r),
+        np.asarray(st.y),
+        140,
+        radius_um=4.0,
+        angle_deg=20.0,
+        centre_um=(30.0, 40.0),
+        noise_um=0.02,
+        seed=3,
+    )
     return O.meridian_from_contour(O.contour_from_arrays(x, y, "um"), 0.02)
 
 
@@ -418,15 +445,15 @@ def test_recovers_capillary_number_from_a_noisy_synthetic_shape(synthetic_observ
     # data without noise gives 0.0200002 (N = 12 vs 16 discretisation bias 1e-5).
     # Tolerance: 3 standard errors + 0.1 % (the bias and the LM tolerance 1e-4, with margin).
     obs = synthetic_observation
-    scene = F.ExtensionalFlowScene.create("sphere", 12)
+    scene = inverse.ExtensionalFlowScene.create("sphere", 12)
     res = F.fit(obs, scene, free=("Ca_f",), starts=[{"C": 1.0}], viscosity=1e-3, strain_rate=100.0)
     assert res.success, res.summary()
     se = res.rel_stderr["Ca_f"]
     assert 1e-4 < se < 0.01
     assert abs(res.values["Ca_f"] / 0.02 - 1.0) < 3 * se + 1e-3, res.summary()
     assert 0.5 < res.reduced_chi2 < 1.5  # the noise model is right (sigma = sigma_edge / sqrt 2)
-    assert res.gauss_newton_step_in_se < F.GN_STEP_LIMIT
-    assert res.residual_correlation_factor < F.CORRELATION_FACTOR_LIMIT  # independent synthetic edge noise
+    assert res.gauss_newton_step_in_se < noise.GN_STEP_LIMIT
+    assert res.residual_correlation_factor < noise.CORRELATION_FACTOR_LIMIT  # independent synthetic edge noise
     # E_s = mu e a / Ca_f = 1e-3 * 100 * 4e-6 / 0.02 = 20 uN/m (a measured from the contour)
     assert res.physical["E_s"]["value"] == pytest.approx(20.0, rel=3 * se + 1e-3)
     assert res.physical["E_s"]["units"] == "uN/m"
@@ -444,7 +471,7 @@ def test_continuation_fit_gives_the_estimate_of_the_trajectory_fit(synthetic_obs
     # The same LM fit with each trial solved by Newton from the last steady state (default) and
     # by a trajectory from the rest shape: the estimates agree far inside the standard error
     # (both roots are Newton-converged to 1e-10; the LM tolerance is 1e-4: assert 1e-3 of se).
-    scene = F.ExtensionalFlowScene.create("sphere", 12)
+    scene = inverse.ExtensionalFlowScene.create("sphere", 12)
     kw = dict(free=("Ca_f",), starts=[{"C": 1.0}])
     hot = F.fit(synthetic_observation, scene, **kw)
     cold = F.fit(synthetic_observation, scene, continuation=False, **kw)
@@ -459,12 +486,13 @@ def test_continuation_fit_gives_the_estimate_of_the_trajectory_fit(synthetic_obs
 def test_a_fit_that_does_not_reach_the_minimum_says_so(synthetic_observation):
     # two LM steps from Ca_f = 0.005 (truth 0.02) cannot reach the minimum: not converged, with the
     # Gauss–Newton step from the estimate (in standard errors) in the warning
-    scene = F.ExtensionalFlowScene.create("sphere", 12)
+    scene = inverse.ExtensionalFlowScene.create("sphere", 12)
     with pytest.warns(UserWarning, match="not at the minimum: the Gauss–Newton step from the estimate is"):
-        res = F.fit(synthetic_observation, scene, free=("Ca_f",), starts=[{"Ca_f": 0.005, "C": 1.0}], max_steps=2,
-                    restarts=0)
+        res = F.fit(
+            synthetic_observation, scene, free=("Ca_f",), starts=[{"Ca_f": 0.005, "C": 1.0}], max_steps=2, restarts=0
+        )
     assert not res.success and "NOT converged" in res.summary()
-    assert res.gauss_newton_step_in_se > F.GN_STEP_LIMIT
+    assert res.gauss_newton_step_in_se > noise.GN_STEP_LIMIT
 
 
 @pytest.mark.slow
@@ -474,7 +502,7 @@ def test_two_parameter_fit_warns_that_C_and_Ca_are_confounded(synthetic_observat
     # correlation -0.974) Ca_f is recovered within 3 standard errors. (From C = 3 the same data
     # lead to a second, equally good minimum at C = 61: the valley runs to the
     # area-incompressible limit; both fits carry the warnings.)
-    scene = F.ExtensionalFlowScene.create("sphere", 12)
+    scene = inverse.ExtensionalFlowScene.create("sphere", 12)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         res = F.fit(synthetic_observation, scene)
@@ -491,15 +519,15 @@ def test_field_scene_is_a_drop_in_and_its_gradient_matches_small_deformation_the
     # D = s Ca_e + b Ca_e^2 + O(Ca_e^3) with s = (9/64)(5 + nu) = 0.773 (nu = 1/2), so
     # D / Ca_e = s + O(Ca_e) (10 %) and dD/dCa_e = 2 D / Ca_e - s + O(Ca_e^2): the implicit
     # derivative must match the latter to 2 % of s (measured 0.676 vs 0.673); dD/dC is small.
+    from capjax import theory
     from capjax.electrostatics.applied import ElectricField
     from capjax.electrostatics.charging import MembraneElectrics
-    from capjax import theory
 
     ef = ElectricField(0.02, MembraneElectrics(0.1, 50.0, 1.0, 0.0), periodic=True)
-    scene = F.FieldScene.create(ef, rest="sphere", n=12)
+    scene = inverse.FieldScene.create(ef, rest="sphere", n=12)
 
     def d_of(th, sc):
-        st = F.steady_state(sc, th)
+        st = inverse.steady_state(sc, th)
         return capjax.deformation(st.r, st.y), st.ok
 
     th = jnp.asarray([0.02, 1.0])
@@ -532,8 +560,8 @@ def test_gradient_of_a_shape_loss_in_a_field_matches_central_differences(field):
     else:
         ef = ElectricField(1.0, MembraneElectrics(1.054, 282.0, 0.6, 6.75e-7), omega=2.5 / 282.0, periodic=True)
         ca = 1.0
-    scene = F.FieldScene.create(ef, rest="sphere", n=12)
-    st = eqx.filter_jit(lambda th, sc: F.steady_state(sc, th))(jnp.asarray([1.1 * ca, 2.0]), scene)
+    scene = inverse.FieldScene.create(ef, rest="sphere", n=12)
+    st = eqx.filter_jit(lambda th, sc: inverse.steady_state(sc, th))(jnp.asarray([1.1 * ca, 2.0]), scene)
     assert bool(st.ok)
     assert abs(float(capjax.deformation(st.r, st.y))) > 0.02  # the loss sees a real deformation
     x, y = O.synthetic_contour(np.asarray(st.r), np.asarray(st.y), 80, radius_um=4.0)
@@ -541,7 +569,7 @@ def test_gradient_of_a_shape_loss_in_a_field_matches_central_differences(field):
     p = jnp.log(jnp.asarray([ca, 1.0]))
 
     def loss(q, sc, d):
-        return jnp.sum(F.shape_residuals(sc, d, jnp.exp(q))[0] ** 2)
+        return jnp.sum(inverse.shape_residuals(sc, d, jnp.exp(q))[0] ** 2)
 
     g = np.asarray(eqx.filter_jit(lambda p, sc, d: jax.jacfwd(loss)(p, sc, d))(p, scene, obs))
     fd = central_gradient(eqx.filter_jit(loss), p, scene, obs, h=1e-4)

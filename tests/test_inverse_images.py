@@ -114,8 +114,9 @@ def test_rasteriser_round_trip_without_noise():
     # 0.1 %, the axis angle to 0.1 deg, D to 2e-3 (0.34 um/px: a is only 12 px)
     r, y, d_true = _ellipse_nodes()
     for px in (0.1, 0.34):
-        im = S.synthetic_image(r, y, 4.0, px, angle_deg=20.0, offset_um=(0.13, -0.07), edge_jitter_px=0.0,
-                               pixel_noise=0.0)
+        im = S.synthetic_image(
+            r, y, 4.0, px, angle_deg=20.0, offset_um=(0.13, -0.07), edge_jitter_px=0.0, pixel_noise=0.0
+        )
         c = O.contour_from_image(im.image, px)
         assert np.sqrt(np.mean(S.outline_distance_px(c, im.truth_um, px) ** 2)) < 0.06
         obs = O.meridian_from_contour(c, px, axis="major")
@@ -253,16 +254,18 @@ def test_read_image_refuses_missing_and_ambiguous_files(tmp_path):
 def test_fit_from_a_synthetic_image_recovers_ca_f():
     import jax.numpy as jnp
 
+    import inverse
     from inverse import fit as F
 
-    truth = F.steady_state(F.ExtensionalFlowScene.create("sphere", 16), jnp.asarray([0.02, 1.0]))
+    truth = inverse.steady_state(inverse.ExtensionalFlowScene.create("sphere", 16), jnp.asarray([0.02, 1.0]))
     assert bool(truth.ok)
-    im = S.synthetic_image(np.asarray(truth.r), np.asarray(truth.y), 4.0, 0.1, angle_deg=20.0,
-                           edge_jitter_px=1.2, pixel_noise=0.02, seed=5)  # ~0.5 px edge noise at 0.1 um/px
+    im = S.synthetic_image(
+        np.asarray(truth.r), np.asarray(truth.y), 4.0, 0.1, angle_deg=20.0, edge_jitter_px=1.2, pixel_noise=0.02, seed=5
+    )  # ~0.5 px edge noise at 0.1 um/px
     obs = O.observation_from_image(im.image, 0.1, 0.05, axis=20.0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = F.fit(obs, F.ExtensionalFlowScene.create("sphere", 12), free=("Ca_f",), starts=[{"C": 1.0}])
+        res = F.fit(obs, inverse.ExtensionalFlowScene.create("sphere", 12), free=("Ca_f",), starts=[{"C": 1.0}])
     assert res.success
     se = res.rel_stderr["Ca_f"]
     assert abs(math.log(res.values["Ca_f"] / 0.02)) < 4 * se + 2e-3, res.summary()

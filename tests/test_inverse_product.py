@@ -17,11 +17,12 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+import inverse
 from capjax import cli
+from capjax.geometry import shapes
+from inverse import conditions, report
 from inverse import design as D
-from inverse import fit as F
 from inverse import observe as O
-from inverse import report
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 CONTOUR = EXAMPLES / "observed_contour_sphere_Ca0.02_C1.csv"
@@ -31,7 +32,7 @@ runner = CliRunner()
 
 # forward check accuracy: it stops at max |dx/dt| < steady_tol = 1e-5 (a/t_H); the slowest
 # relaxation time of the steady shape is below ~100 t_H (85 t_H at Ca_f = 0.02, N = 16:
-# docs/inverse.md), so its state, and D, is within ~1e-5 x 100 = 1e-3 of the steady state.
+# docs/method/inverse.md), so its state, and D, is within ~1e-5 x 100 = 1e-3 of the steady state.
 FORWARD_D_TOL = 1e-3
 # the tension error follows the shape error: 1e-3 in D at D ~ 0.1 is 1 % of the deformation,
 # so 1 % of the deformation-induced part of the tension at most (measured: 3e-4)
@@ -45,7 +46,7 @@ def _invoke(*args):
 @pytest.fixture(scope="module")
 def scene():
     # exactly what `capjax design --n 12` builds, so the CLI test reuses the compiled solves
-    return F.ExtensionalFlowScene.create("sphere", n=12, viscosity_ratio=1.0, bending=None)
+    return inverse.ExtensionalFlowScene.create("sphere", n=12, viscosity_ratio=1.0, bending=None)
 
 
 @pytest.fixture(scope="module")
@@ -68,33 +69,41 @@ def no_compile(monkeypatch):
     monkeypatch.setattr(D, "_forward", refuse)
 
 
-@pytest.mark.parametrize("kw, match", [
-    (dict(target_D=0.6), r"target_D: 0.6 is out of the reachable range .*< D <= 0.4"),
-    (dict(target_D=-0.05), r"target_D: -0.05 is out of the reachable range.*elongates"),
-    (dict(target_D=0.0), r"target_D: 0.0 is out of the reachable range.*D_rest"),
-    (dict(target_D=float("nan")), r"target_D: nan is out of the reachable range"),
-    (dict(target_D="big"), r"target_D: must be a number"),
-    (dict(target_D=0.1, free=("E_s",)), r"free: unknown parameter 'E_s'; this scene has \('Ca_f', 'C'\)"),
-    (dict(target_D=0.1, free=("C",)), r"free: must include the capillary number 'Ca_f'"),
-    (dict(target_D=0.1, free=()), r"free: nothing to design"),
-    (dict(target_D=0.1, start={"Ca_f": -1.0}), r"start\['Ca_f'\]: must be a positive finite number"),
-    (dict(target_D=0.1, start={"Ca": 0.1}), r"start: unknown parameter 'Ca'"),
-    (dict(target_D=0.1, conditions=D.FieldConditions(80.0, 1e5, 4.0)),
-     r"conditions: FieldConditions gives Ca_e, but this scene's capillary number is Ca_f"),
-])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(target_D=0.6), r"target_D: 0.6 is out of the reachable range .*< D <= 0.4"),
+        (dict(target_D=-0.05), r"target_D: -0.05 is out of the reachable range.*elongates"),
+        (dict(target_D=0.0), r"target_D: 0.0 is out of the reachable range.*D_rest"),
+        (dict(target_D=float("nan")), r"target_D: nan is out of the reachable range"),
+        (dict(target_D="big"), r"target_D: must be a number"),
+        (dict(target_D=0.1, free=("E_s",)), r"free: unknown parameter 'E_s'; this scene has \('Ca_f', 'C'\)"),
+        (dict(target_D=0.1, free=("C",)), r"free: must include the capillary number 'Ca_f'"),
+        (dict(target_D=0.1, free=()), r"free: nothing to design"),
+        (dict(target_D=0.1, start={"Ca_f": -1.0}), r"start\['Ca_f'\]: must be a positive finite number"),
+        (dict(target_D=0.1, start={"Ca": 0.1}), r"start: unknown parameter 'Ca'"),
+        (
+            dict(target_D=0.1, conditions=D.FieldConditions(80.0, 1e5, 4.0)),
+            r"conditions: FieldConditions gives Ca_e, but this scene's capillary number is Ca_f",
+        ),
+    ],
+)
 def test_bad_deformation_design_input_names_the_field_and_range(scene, no_compile, kw, match):
     target = kw.pop("target_D")
     with pytest.raises(ValueError, match=match):
         D.design_for_deformation(scene, target, **kw)
 
 
-@pytest.mark.parametrize("limit, cond, match", [
-    (-1e-3, D.FlowConditions(1e-3, 100.0, 4.0), r"limit: the tension limit must be positive and finite \(N/m\)"),
-    (0.0, None, r"limit: the tension limit must be positive.*units of the forcing"),
-    # 1 uN/m < 5 mu e a = 2 uN/m: even a rigid sphere exceeds it
-    (1e-6, D.FlowConditions(1e-3, 100.0, 4.0), r"limit: 1e-06 N/m is out of the reachable range.*0.002 mN/m"),
-    (4.9, None, r"limit: 4.9 .* out of the reachable range.*5 \(5 mu e a\)"),
-])
+@pytest.mark.parametrize(
+    "limit, cond, match",
+    [
+        (-1e-3, D.FlowConditions(1e-3, 100.0, 4.0), r"limit: the tension limit must be positive and finite \(N/m\)"),
+        (0.0, None, r"limit: the tension limit must be positive.*units of the forcing"),
+        # 1 uN/m < 5 mu e a = 2 uN/m: even a rigid sphere exceeds it
+        (1e-6, D.FlowConditions(1e-3, 100.0, 4.0), r"limit: 1e-06 N/m is out of the reachable range.*0.002 mN/m"),
+        (4.9, None, r"limit: 4.9 .* out of the reachable range.*5 \(5 mu e a\)"),
+    ],
+)
 def test_bad_tension_limit_is_refused_with_the_valid_range(scene, no_compile, limit, cond, match):
     with pytest.raises(ValueError, match=match):
         D.design_for_max_tension(scene, limit, conditions=cond)
@@ -163,8 +172,21 @@ def test_design_for_max_tension_gives_the_softest_membrane_within_the_limit(scen
 
 
 def test_cli_design_writes_the_design_and_its_forward_check(tmp_path, d_design):
-    res = _invoke("design", "--target-deformation", 0.1, "--n", 12, "--viscosity", 1e-3, "--strain-rate", 100,
-                  "--radius-um", 4, "--out", tmp_path)
+    res = _invoke(
+        "design",
+        "--target-deformation",
+        0.1,
+        "--n",
+        12,
+        "--viscosity",
+        1e-3,
+        "--strain-rate",
+        100,
+        "--radius-um",
+        4,
+        "--out",
+        tmp_path,
+    )
     assert res.exit_code == 0, res.output
     assert "forward check (steady_state" in res.output and "wrote" in res.output
     d = json.loads((tmp_path / "design.json").read_text())
@@ -172,23 +194,29 @@ def test_cli_design_writes_the_design_and_its_forward_check(tmp_path, d_design):
     assert d["options"]["n"] == 12 and d["options"]["free"] == ["Ca_f"]
     ca = d["parameters"]["Ca_f"]["value"]
     assert math.isclose(ca, d_design.values["Ca_f"], rel_tol=1e-6)  # same design as the API
-    assert d["physical"]["E_s"]["units"] == "uN/m" and math.isclose(d["physical"]["E_s"]["value"], 0.4 / ca,
-                                                                     rel_tol=1e-9)
+    assert d["physical"]["E_s"]["units"] == "uN/m" and math.isclose(
+        d["physical"]["E_s"]["value"], 0.4 / ca, rel_tol=1e-9
+    )
     assert abs(d["forward_check"]["deformation"] - 0.1) < FORWARD_D_TOL
     assert d["success"] is True and d["achieved"]["deformation"] == pytest.approx(0.1, abs=1e-6)
 
 
-@pytest.mark.parametrize("args, match", [
-    ((), "give exactly one of --target-deformation D and --max-tension-mN-per-m T"),
-    (("--target-deformation", 0.1, "--max-tension-mN-per-m", 10), "give exactly one of"),
-    (("--max-tension-mN-per-m", 10), "--max-tension-mN-per-m: needs --viscosity"),
-    (("--target-deformation", 0.1, "--viscosity", 1e-3), "--strain-rate, --radius-um: needed with --viscosity"),
-    (("--target-deformation", 0.9, "--n", 12), "--target-deformation: 0.9 is out of the reachable range"),
-    (("--target-deformation", 0.1, "--free", "E_s"), "--free: expected Ca_f or Ca_f,C"),
-    (("--target-deformation", 0.1, "--n", 13), "--n: the number of intervals N must be even"),
-    (("--max-tension-mN-per-m", -1, "--viscosity", 1e-3, "--strain-rate", 100, "--radius-um", 4, "--n", 12),
-     "--max-tension-mN-per-m: the tension limit must be positive"),
-])
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        ((), "give exactly one of --target-deformation D and --max-tension-mN-per-m T"),
+        (("--target-deformation", 0.1, "--max-tension-mN-per-m", 10), "give exactly one of"),
+        (("--max-tension-mN-per-m", 10), "--max-tension-mN-per-m: needs --viscosity"),
+        (("--target-deformation", 0.1, "--viscosity", 1e-3), "--strain-rate, --radius-um: needed with --viscosity"),
+        (("--target-deformation", 0.9, "--n", 12), "--target-deformation: 0.9 is out of the reachable range"),
+        (("--target-deformation", 0.1, "--free", "E_s"), "--free: expected Ca_f or Ca_f,C"),
+        (("--target-deformation", 0.1, "--n", 13), "--n: the number of intervals N must be even"),
+        (
+            ("--max-tension-mN-per-m", -1, "--viscosity", 1e-3, "--strain-rate", 100, "--radius-um", 4, "--n", 12),
+            "--max-tension-mN-per-m: the tension limit must be positive",
+        ),
+    ],
+)
 def test_cli_design_bad_input_exits_2_with_the_problem_named(tmp_path, args, match):
     res = _invoke("design", *args, "--out", tmp_path)
     assert res.exit_code == cli.EXIT_BAD_INPUT, res.output
@@ -196,17 +224,22 @@ def test_cli_design_bad_input_exits_2_with_the_problem_named(tmp_path, args, mat
     assert not (tmp_path / "design.json").exists()
 
 
-@pytest.mark.parametrize("args, match", [
-    ((EXAMPLES / "nope.csv", "--sigma-edge", 0.02), "nope.csv: no such file"),
-    ((CONTOUR, "--sigma-edge", 0.02, "--start", "Ca_f=-1"), "--start: expected NAME=VALUE pairs"),
-    ((CONTOUR, "--sigma-edge", 0.02, "--free", "C"), "--free: must include Ca_f"),
-    ((CONTOUR, "--sigma-edge", 0.02, "--viscosity", 1e-3), "--viscosity and --strain-rate: give both"),
-    ((CONTOUR, "--sigma-edge", "-1 um"), "sigma_edge: must be a positive length"),
-    ((CONTOUR, "--sigma-edge", 0.02, "--axis", "diagonal"), "axis: must be 'major', 'minor' or an angle"),
-    ((TRANSIENT, "--sigma-edge", 0.02, "--transient"), "--transient: needs --strain-rate"),
-    ((PIXELS, "--sigma-edge", 0.02, "--transient", "--viscosity", 1e-3, "--strain-rate", 100),
-     "times_s: must be finite, > 0 s"),
-])
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        ((EXAMPLES / "nope.csv", "--sigma-edge", 0.02), "nope.csv: no such file"),
+        ((CONTOUR, "--sigma-edge", 0.02, "--start", "Ca_f=-1"), "--start: expected NAME=VALUE pairs"),
+        ((CONTOUR, "--sigma-edge", 0.02, "--free", "C"), "--free: must include Ca_f"),
+        ((CONTOUR, "--sigma-edge", 0.02, "--viscosity", 1e-3), "--viscosity and --strain-rate: give both"),
+        ((CONTOUR, "--sigma-edge", "-1 um"), "sigma_edge: must be a positive length"),
+        ((CONTOUR, "--sigma-edge", 0.02, "--axis", "diagonal"), "axis: must be 'major', 'minor' or an angle"),
+        ((TRANSIENT, "--sigma-edge", 0.02, "--transient"), "--transient: needs --strain-rate"),
+        (
+            (PIXELS, "--sigma-edge", 0.02, "--transient", "--viscosity", 1e-3, "--strain-rate", 100),
+            "times_s: must be finite, > 0 s",
+        ),
+    ],
+)
 def test_cli_fit_bad_input_exits_2_with_the_problem_named(tmp_path, args, match):
     res = _invoke("fit", *args, "--out", tmp_path)
     assert res.exit_code == cli.EXIT_BAD_INPUT, res.output
@@ -214,7 +247,7 @@ def test_cli_fit_bad_input_exits_2_with_the_problem_named(tmp_path, args, match)
 
 
 def test_cli_fit_refuses_a_file_without_units(tmp_path):
-    x, y = O.synthetic_contour(*F.shapes.sphere(16), 40)
+    x, y = O.synthetic_contour(*shapes.sphere(16), 40)
     p = tmp_path / "c.csv"
     p.write_text("x,y\n" + "".join(f"{a},{b}\n" for a, b in zip(x, y)))
     res = _invoke("fit", p, "--sigma-edge", 0.02, "--out", tmp_path)
@@ -226,14 +259,39 @@ def test_fit_report_csv_json_and_figure_content(tmp_path):
     JSON units, the figure file."""
     contour = O.read_contour(CONTOUR)
     obs = O.meridian_from_contour(contour, 0.02)
-    res = F.FitResult(names=("Ca_f", "C"), values={"Ca_f": 0.02, "C": 1.0}, rel_stderr={"Ca_f": 0.0035},
-                      correlation=[[1.0]], free=("Ca_f",), chi2=50.0, n_points=obs.n_points, reduced_chi2=0.7,
-                      rms_distance_um=0.012, success=True, message="converged", n_steps=5, wall_s=1.0, n_nodes=12,
-                      method="implicit", start={"Ca_f": 0.01, "C": 1.0},
-                      physical={"E_s": {"value": 20.0, "units": "uN/m", "rel_stderr": 0.0035}})
-    r, y = F.shapes.sphere(12)
-    check = D.ForwardCheck(deformation=0.0, max_tension=0.0, max_tension_scaled=0.0, status="steady_state",
-                           t_final=1.0, num_steps=1, max_rate=0.0, steady_tol=1e-5, wall_s=0.0, r=r, y=y)
+    res = inverse.FitResult(
+        names=("Ca_f", "C"),
+        values={"Ca_f": 0.02, "C": 1.0},
+        rel_stderr={"Ca_f": 0.0035},
+        correlation=[[1.0]],
+        free=("Ca_f",),
+        chi2=50.0,
+        n_points=obs.n_points,
+        reduced_chi2=0.7,
+        rms_distance_um=0.012,
+        success=True,
+        message="converged",
+        n_steps=5,
+        wall_s=1.0,
+        n_nodes=12,
+        method="implicit",
+        start={"Ca_f": 0.01, "C": 1.0},
+        physical={"E_s": {"value": 20.0, "units": "uN/m", "rel_stderr": 0.0035}},
+    )
+    r, y = shapes.sphere(12)
+    check = D.ForwardCheck(
+        deformation=0.0,
+        max_tension=0.0,
+        max_tension_scaled=0.0,
+        status="steady_state",
+        t_final=1.0,
+        num_steps=1,
+        max_rate=0.0,
+        steady_tol=1e-5,
+        wall_s=0.0,
+        r=r,
+        y=y,
+    )
     rows = [report.csv_row(obs, res, check, frame=None)]
     report.write_csv(tmp_path / "f.csv", rows)
     with open(tmp_path / "f.csv") as fh:
@@ -252,9 +310,10 @@ def test_fit_report_csv_json_and_figure_content(tmp_path):
 
 @pytest.mark.slow
 def test_cli_fit_of_the_example_contour_and_of_a_two_frame_pixel_file(tmp_path):
-    # the documented command (README 'Command line'), at N = 12 instead of 16
-    res = _invoke("fit", CONTOUR, "--sigma-edge", 0.02, "--viscosity", 1e-3, "--strain-rate", 100, "--n", 12,
-                  "--out", tmp_path)
+    # the documented command (docs/guide/cli.md), at N = 12 instead of 16
+    res = _invoke(
+        "fit", CONTOUR, "--sigma-edge", 0.02, "--viscosity", 1e-3, "--strain-rate", 100, "--n", 12, "--out", tmp_path
+    )
     assert res.exit_code == 0, res.output
     stem = CONTOUR.stem
     d = json.loads((tmp_path / f"{stem}_fit.json").read_text())
@@ -268,8 +327,21 @@ def test_cli_fit_of_the_example_contour_and_of_a_two_frame_pixel_file(tmp_path):
     assert len(rows) == 1 and abs(float(rows[0]["E_s_uN_per_m"]) / 20 - 1) < 0.02
     assert mpimg.imread(tmp_path / f"{stem}_fit.png").shape[0] > 100
     # many cells: two frames in pixels (frame and time columns) -> two rows
-    res = _invoke("fit", PIXELS, "--sigma-edge", 0.02, "--viscosity", 1e-3, "--strain-rate", 100, "--n", 12,
-                  "--out", tmp_path, "--no-figure")
+    res = _invoke(
+        "fit",
+        PIXELS,
+        "--sigma-edge",
+        0.02,
+        "--viscosity",
+        1e-3,
+        "--strain-rate",
+        100,
+        "--n",
+        12,
+        "--out",
+        tmp_path,
+        "--no-figure",
+    )
     assert res.exit_code == 0, res.output
     with open(tmp_path / f"{PIXELS.stem}_fit.csv") as fh:
         rows = list(csv.DictReader(fh))
@@ -281,9 +353,24 @@ def test_cli_fit_of_the_example_contour_and_of_a_two_frame_pixel_file(tmp_path):
 @pytest.mark.slow
 def test_cli_transient_fit_of_the_example_frames(tmp_path):
     # the shipped transient (4 frames, truth Ca_f = 0.02, C = 1 at N = 16), both parameters, N = 12:
-    # measured Ca_f = 0.019803 +/- 0.8 %, C = 1.157 +/- 9.7 % (docs/inverse.md 'Time series')
-    res = _invoke("fit", TRANSIENT, "--transient", "--free", "Ca_f,C", "--sigma-edge", 0.02, "--viscosity", 1e-3,
-                  "--strain-rate", 100, "--n", 12, "--out", tmp_path)
+    # measured Ca_f = 0.019803 +/- 0.8 %, C = 1.157 +/- 9.7 % (docs/method/inverse.md 'Time series')
+    res = _invoke(
+        "fit",
+        TRANSIENT,
+        "--transient",
+        "--free",
+        "Ca_f,C",
+        "--sigma-edge",
+        0.02,
+        "--viscosity",
+        1e-3,
+        "--strain-rate",
+        100,
+        "--n",
+        12,
+        "--out",
+        tmp_path,
+    )
     assert res.exit_code == 0, res.output
     d = json.loads((tmp_path / f"{TRANSIENT.stem}_fit.json").read_text())
     assert d["n_frames"] == 4 and d["all_converged"] and d["options"]["transient"]
@@ -314,12 +401,12 @@ def test_field_scene_design_reaches_its_target_in_the_forward_check():
     from capjax.electrostatics.charging import MembraneElectrics
 
     ef = ElectricField(0.02, MembraneElectrics(0.1, 50.0, 1.0, 0.0), periodic=True)
-    scene = F.FieldScene.create(ef, rest="sphere", n=12)
+    scene = inverse.FieldScene.create(ef, rest="sphere", n=12)
     cond = D.FieldConditions(permittivity=80.0, field_strength=1e5, radius_um=4.0)
     r = D.design_for_deformation(scene, 0.03, free=("Ca_e",), conditions=cond)
     assert r.success and r.free == ("Ca_e",) and abs(r.achieved["deformation"] - 0.03) < 1e-6
     assert r.forward_check.status == "steady_state" and abs(r.forward_check.deformation - 0.03) < FORWARD_D_TOL
     slope = 9.0 / 64.0 * 5.5
     assert 0.7 < 0.03 / (slope * r.values["Ca_e"]) < 1.3  # near the small-deformation law
-    s = 80.0 * D.EPS0 * 4e-6 * 1e10  # eps_e eps0 a E0^2, N/m
+    s = 80.0 * conditions.EPS0 * 4e-6 * 1e10  # eps_e eps0 a E0^2, N/m
     assert math.isclose(r.physical["E_s"]["value"], s / r.values["Ca_e"] * 1e6, rel_tol=1e-9)

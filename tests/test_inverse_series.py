@@ -9,21 +9,23 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import central_gradient
 
 import capjax
-from conftest import central_gradient
+import inverse
 from capjax.electrostatics.applied import ElectricField
 from capjax.electrostatics.charging import MembraneElectrics
-from inverse import fit as F
 from inverse import observe as O
 from inverse import series as S
+from inverse import uncertainty
 
 
 def _frames(r, y, angle=10.0, noise=0.02, points=120):
     out = []
     for k in range(r.shape[0]):
-        x, yy = O.synthetic_contour(np.asarray(r[k]), np.asarray(y[k]), points, radius_um=4.0, angle_deg=angle,
-                                    noise_um=noise, seed=k)
+        x, yy = O.synthetic_contour(
+            np.asarray(r[k]), np.asarray(y[k]), points, radius_um=4.0, angle_deg=angle, noise_um=noise, seed=k
+        )
         out.append(O.meridian_from_contour(O.contour_from_arrays(x, yy, "um"), 0.02, axis=angle))
     return out
 
@@ -34,23 +36,26 @@ def round_frames():
     return [O.meridian_from_contour(O.contour_from_arrays(x, y, "um"), 0.02, axis=0.0)] * 2
 
 
-@pytest.mark.parametrize("times, rate, match", [
-    ([1e-3, 1e-3], 100.0, "strictly increasing"),
-    ([0.0, 1e-3], 100.0, "> 0 s"),
-    ([1e-3, float("nan")], 100.0, "finite"),
-    ([1e-3], 100.0, "one time per frame"),
-    ([1e-3, 2e-3], 0.0, "forcing_rate: must be finite and > 0"),
-    (None, 100.0, "frames have no time"),
-])
+@pytest.mark.parametrize(
+    "times, rate, match",
+    [
+        ([1e-3, 1e-3], 100.0, "strictly increasing"),
+        ([0.0, 1e-3], 100.0, "> 0 s"),
+        ([1e-3, float("nan")], 100.0, "finite"),
+        ([1e-3], 100.0, "one time per frame"),
+        ([1e-3, 2e-3], 0.0, "forcing_rate: must be finite and > 0"),
+        (None, 100.0, "frames have no time"),
+    ],
+)
 def test_bad_time_series_input_is_refused_before_any_compile(round_frames, times, rate, match):
-    scene = F.ExtensionalFlowScene.create("sphere", 12)
+    scene = inverse.ExtensionalFlowScene.create("sphere", 12)
     with pytest.raises(ValueError, match=match):
         S.fit_series(round_frames, scene, rate, times_s=times)
 
 
 def test_a_scene_with_a_charge_state_is_refused(round_frames):
     ef = ElectricField(0.2, MembraneElectrics(10.0, 50.0, 1.0, 0.0), periodic=False)
-    scene = F.FieldScene.create(ef, rest="sphere", n=12)
+    scene = inverse.FieldScene.create(ef, rest="sphere", n=12)
     with pytest.raises(ValueError, match="without a membrane charge state"):
         S.fit_series(round_frames, scene, 100.0, times_s=[1e-3, 2e-3])
 
@@ -73,17 +78,18 @@ def test_gradient_of_the_time_series_loss_matches_central_differences(field):
     # through the trajectory (rtol 1e-10) against central differences of the whole solve
     # (h = 1e-4 in log theta: truncation ~1e-8, solver noise ~rtol/h = 1e-6 relative). Assert 1e-4.
     if field == "flow":
-        scene, ca = F.ExtensionalFlowScene.create("sphere", 12), 0.02
+        scene, ca = inverse.ExtensionalFlowScene.create("sphere", 12), 0.02
     elif field == "dc":
         ef = ElectricField(0.2, MembraneElectrics(10.0, 50.0, 1.0, 0.0), periodic=True)
-        scene, ca = F.FieldScene.create(ef, rest="sphere", n=12), 0.2
+        scene, ca = inverse.FieldScene.create(ef, rest="sphere", n=12), 0.2
     else:
         ef = ElectricField(1.0, MembraneElectrics(1.054, 282.0, 0.6, 6.75e-7), omega=2.5 / 282.0, periodic=True)
-        scene, ca = F.FieldScene.create(ef, rest="sphere", n=12), 1.0
+        scene, ca = inverse.FieldScene.create(ef, rest="sphere", n=12), 1.0
     strain = jnp.asarray([0.3, 0.6, 1.2]) * ca * 10
     solver = dict(rtol=1e-10, atol=1e-12)
     r, y, ok = eqx.filter_jit(lambda th, sc: S.transient_states(sc, th, strain, **solver))(
-        jnp.asarray([1.1 * ca, 2.0]), scene)
+        jnp.asarray([1.1 * ca, 2.0]), scene
+    )
     assert bool(ok)
     assert abs(float(capjax.deformation(r[0], y[0]))) > 0.005  # the first frame is already deformed
     fr = S.Frames.of(_frames(r, y, noise=0.0), np.asarray(strain) / 100.0, 100.0)
@@ -107,11 +113,12 @@ def test_recovers_E_s_and_C_from_a_synthetic_transient():
     # (the N = 12 vs 16 bias and LM's tolerance).
     ca, c, e = 0.02, 1.0, 100.0
     strain = ca * jnp.asarray([2.0, 5.0, 10.0, 20.0])
-    r, y, ok = eqx.filter_jit(S.transient_states)(F.ExtensionalFlowScene.create("sphere", 16),
-                                                  jnp.asarray([ca, c]), strain)
+    r, y, ok = eqx.filter_jit(S.transient_states)(
+        inverse.ExtensionalFlowScene.create("sphere", 16), jnp.asarray([ca, c]), strain
+    )
     assert bool(ok)
     frames = _frames(r, y)
-    scene = F.ExtensionalFlowScene.create("sphere", 12)
+    scene = inverse.ExtensionalFlowScene.create("sphere", 12)
     fixed = S.fit_series(frames, scene, e, times_s=np.asarray(strain) / e, free=("Ca_f",), viscosity=1e-3)
     assert fixed.success, fixed.summary()
     se = fixed.rel_stderr["Ca_f"]
@@ -122,4 +129,4 @@ def test_recovers_E_s_and_C_from_a_synthetic_transient():
     assert both.success, both.summary()
     for k, truth in (("Ca_f", ca), ("C", c)):
         assert abs(np.log(both.values[k] / truth)) < 3 * both.rel_stderr[k] + 5e-3, both.summary()
-    assert both.rel_stderr["C"] < F.C_REL_ERROR_LIMIT  # identifiable from the transient
+    assert both.rel_stderr["C"] < uncertainty.C_REL_ERROR_LIMIT  # identifiable from the transient

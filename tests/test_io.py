@@ -22,9 +22,13 @@ from capjax.diagnostics import Snapshot
 from capjax.io import netcdf
 from capjax.scene import Scene
 
-DROP = {"scene": {"name": "drop"}, "shape": {"kind": "evans_fung", "n": 16},
-        "membrane": {"law": "drop", "tension": 0.2}, "flow": {"Ca_f": -0.5},
-        "run": {"t_end": 2.0, "save_every": 0.5, "volume_limit": 0.5}}
+DROP = {
+    "scene": {"name": "drop"},
+    "shape": {"kind": "evans_fung", "n": 16},
+    "membrane": {"law": "drop", "tension": 0.2},
+    "flow": {"Ca_f": -0.5},
+    "run": {"t_end": 2.0, "save_every": 0.5, "volume_limit": 0.5},
+}
 # (volume_limit: at N = 16 this drop's volume drifts by 22 % by t = 2; these are tests of the
 # output, not of the physics, so the default 5 % stop is relaxed)
 
@@ -74,7 +78,7 @@ def test_run_writes_a_file_plain_xarray_opens_with_the_resolved_scene(full):
 def test_the_segment_function_compiles_once(full, tmp_path):
     assert full.segments == 4
     assert full.compiles_after_first_segment == 0
-    again = run_mod.run_scene(dataclasses.replace(Scene.from_dict(DROP), t_end=2.5, save_every=0.25), tmp_path)
+    again = run_mod.run_scene(Scene.from_dict(DROP).replace(run={"t_end": 2.5, "save_every": 0.25}), tmp_path)
     assert again.segments == 10 and again.compiles == 0 and again.dataset.attrs["compiles"] == 0
 
 
@@ -115,14 +119,14 @@ def test_progress_bar_reports_simulated_time(tmp_path, capsys):
 
 
 def test_resume_extends_a_finished_run_or_refuses_a_changed_scene(full, tmp_path):
-    scene = dataclasses.replace(Scene.from_dict(DROP), t_end=1.5)
+    scene = Scene.from_dict(DROP).replace(run={"t_end": 1.5})
     run_mod.run_scene(scene, tmp_path)
     done = run_mod.run_scene(scene, tmp_path, resume=True)  # nothing left to do
     assert done.segments == 0 and done.status == "end_time"
-    longer = run_mod.run_scene(dataclasses.replace(scene, t_end=2.0), tmp_path, resume=True)
+    longer = run_mod.run_scene(scene.replace(run={"t_end": 2.0}), tmp_path, resume=True)
     assert longer.segments == 1 and longer.dataset["time"].values[-1] == 2.0
     with pytest.raises(ValueError, match="differs from the one in the result file in Ca_f"):
-        run_mod.run_scene(dataclasses.replace(scene, Ca_f=-0.4), tmp_path, resume=True)
+        run_mod.run_scene(scene.replace(flow={"Ca_f": -0.4}), tmp_path, resume=True)
     with pytest.raises(ValueError, match="no such result file"):
         run_mod.run_scene(scene, tmp_path / "elsewhere", resume=True)
 
@@ -137,17 +141,26 @@ class _FakeSnapshot(eqx.Module):
 
 def test_writer_takes_every_snapshot_field_by_its_shape(tmp_path):
     k, n1 = 3, 9
-    snaps = _FakeSnapshot(r=np.ones((k, n1)), y=np.zeros((k, n1)), pressure_in=np.arange(k * n1, dtype=float).reshape(k, n1),
-                          brand_new=np.arange(k, dtype=float), spectrum=np.ones((k, 4)))
+    snaps = _FakeSnapshot(
+        r=np.ones((k, n1)),
+        y=np.zeros((k, n1)),
+        pressure_in=np.arange(k * n1, dtype=float).reshape(k, n1),
+        brand_new=np.arange(k, dtype=float),
+        spectrum=np.ones((k, 4)),
+    )
     scales = {"a": 5e-6, "E_s": 6.1e-6, "t_H": 1.3e-3}
-    ds = netcdf.to_dataset(np.array([0.0, 1.0, np.inf]), snaps, {"scene": {"x": 1}, "flag": True, "none": None},
-                           scales=scales)
+    ds = netcdf.to_dataset(
+        np.array([0.0, 1.0, np.inf]), snaps, {"scene": {"x": 1}, "flag": True, "none": None}, scales=scales
+    )
     assert ds.sizes["time"] == 2  # the +inf padding is dropped
     assert ds["pressure_in"].dims == ("time", "node")
     assert ds["brand_new"].dims == ("time",) and ds["brand_new"].attrs["long_name"] == "brand new"
     assert ds["spectrum"].dims == ("time", "spectrum_dim1")
     assert ds["pressure_in"].attrs["long_name"].startswith("pressure inside")
-    assert math.isclose(ds["pressure_in"].attrs["si_factor"], 6.1e-6 / 5e-6) and ds["pressure_in"].attrs["si_units"] == "Pa"
+    assert (
+        math.isclose(ds["pressure_in"].attrs["si_factor"], 6.1e-6 / 5e-6)
+        and ds["pressure_in"].attrs["si_units"] == "Pa"
+    )
     assert math.isclose(ds["time"].attrs["si_factor"], 1.3e-3)
     path = tmp_path / "x.nc"
     netcdf.write(ds, path)

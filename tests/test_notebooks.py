@@ -32,10 +32,10 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 def _run(nb: Path, out: Path) -> subprocess.CompletedProcess:
     env = dict(os.environ)
     env.update(CAPJAX_NOTEBOOK_N=str(N_CI), CAPJAX_NOTEBOOK_OUT=str(out), MPLBACKEND="Agg")
-    # the checkout first: `inverse` is importable even from an editable install made before it existed
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
-    return subprocess.run([sys.executable, str(nb)], cwd=out.parent, env=env, capture_output=True, text=True,
-                          timeout=TIMEOUT_S)
+    # capjax and inverse come from the installed packages (pyproject.toml), as for a user
+    return subprocess.run(
+        [sys.executable, str(nb)], cwd=out.parent, env=env, capture_output=True, text=True, timeout=TIMEOUT_S
+    )
 
 
 def _finite_numbers(obj, path="") -> list[str]:
@@ -104,7 +104,9 @@ def _check_fit(res: dict, stdout: str, out: Path) -> None:
     assert f["success"]
     es, se = f["E_s_uN_per_m"], f["E_s_stderr_uN_per_m"]
     assert math.isfinite(es) and se > 0.0 and 1e-4 < se / es < 0.02
-    assert abs(es - 20.0) < 3.0 * se + 0.05  # 3 standard errors, plus margin for the N = 12 bias (~1e-5) and LM tolerance
+    assert (
+        abs(es - 20.0) < 3.0 * se + 0.05
+    )  # 3 standard errors, plus margin for the N = 12 bias (~1e-5) and LM tolerance
     assert 0.3 < f["reduced_chi2"] < 3.0
     assert f["rms_distance_um"] < 0.05  # of the order of the 0.02 um edge noise
     assert f"E_s = {es:.3f} +/- {se:.3f} uN/m" in stdout

@@ -2,7 +2,7 @@
 
 Drop (Taylor 1934): in shear D = Ca (19 lam + 16)/(16 lam + 16); the first-order
 shape is proportional to the rate-of-strain tensor, so in uniaxial extension
-u = e diag(2, -1, -1) x it is D = 3 Ca (19 lam + 16)/(16 lam + 16), Ca = mu e a / gamma.
+u = e (-r, 2y) it is D = 3 Ca (19 lam + 16)/(16 lam + 16), Ca = mu e a / gamma.
 
 Capsule (Barthes-Biesel & Rallison 1981, linear membrane with shear modulus G and
 2D Poisson ratio nu): in shear D = (5/4) (2 + nu)/(1 + nu) mu gdot a / G; in extension
@@ -16,18 +16,23 @@ Richardson extrapolation remove it, leaving the discretisation error (spectral,
 """
 
 import equinox as eqx
-import jax.numpy as jnp
 import pytest
 
 import capjax
-from capjax.integrate.solve import simulate
+from capjax.integrate import SolveOptions, simulate, solver_from_name
 
 
 def _steady_d(law, ca, lam=1.0, n=16, t1=2000.0, solver="tsit5"):
     r, y = capjax.sphere(n)
     model = capjax.CapsuleModel.create(r, y, law, capjax.Extensional(ca), viscosity_ratio=lam)
-    traj = eqx.filter_jit(simulate)(model, t1, None, solver=solver, steady_tol=1e-4 * ca, rtol=1e-8, atol=1e-10,
-                                    max_steps=50000)
+    traj = eqx.filter_jit(simulate)(
+        model,
+        t1,
+        None,
+        options=SolveOptions(
+            solver=solver_from_name(solver), steady_tol=1e-4 * ca, rtol=1e-8, atol=1e-10, max_steps=50000
+        ),
+    )
     assert traj.status() == "steady_state", traj.diagnosis()
     return float(capjax.deformation(traj.state_final.r, traj.state_final.y))
 

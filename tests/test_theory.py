@@ -1,32 +1,44 @@
 """Consistency checks of the closed-form small-deformation oracle
-(capjax/theory.py).  Pure numpy; the module is loaded from its file so these
-tests run even if the rest of the package is mid-edit."""
+(capjax/theory/).  Pure numpy; the package is loaded from its files so these
+tests run even if the rest of capjax is mid-edit.  Coordinates (r, y), y the
+symmetry axis, theta from +y."""
 
 import ast
 import importlib.util
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-_PATH = Path(__file__).resolve().parents[1] / "capjax" / "theory.py"
-_spec = importlib.util.spec_from_file_location("capjax_theory_standalone", _PATH)
+_DIR = Path(__file__).resolve().parents[1] / "capjax" / "theory"
+_spec = importlib.util.spec_from_file_location(
+    "capjax_theory_standalone", _DIR / "__init__.py", submodule_search_locations=[str(_DIR)]
+)
 th = importlib.util.module_from_spec(_spec)
+sys.modules[_spec.name] = th  # the submodules' relative imports resolve through it
 _spec.loader.exec_module(th)
 
 NUS = [-0.5, 0.0, 1.0 / 3.0, 0.5, 0.9, 1.0]
 
 
 def test_module_imports_only_numpy_and_math():
-    tree = ast.parse(_PATH.read_text())
     mods = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            mods |= {a.name.split(".")[0] for a in node.names}
-        elif isinstance(node, ast.ImportFrom):
-            mods.add((node.module or "").split(".")[0])
+    for path in _DIR.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                mods |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:  # relative: within the package
+                mods.add((node.module or "").split(".")[0])
     assert mods <= {"numpy", "math", "__future__", "typing"}, mods
+
+
+def test_every_public_name_is_exported():
+    # the package re-exports each submodule's public names (`from .x import Y as Y`)
+    for sub in ("capsule", "drop", "electric", "membrane", "rigid_sphere", "shape"):
+        for name in getattr(th, sub).__all__:
+            assert getattr(th, name) is getattr(getattr(th, sub), name), (sub, name)
 
 
 # --------------------------------------------------------------------------
@@ -37,8 +49,8 @@ def test_module_imports_only_numpy_and_math():
 def _taylor_D_numeric(r_of_theta, n=20001):
     t = np.linspace(0.0, math.pi, n)
     r = r_of_theta(t)
-    L = np.max(r * np.cos(t)) - np.min(r * np.cos(t))
-    B = 2.0 * np.max(r * np.sin(t))
+    L = np.max(r * np.cos(t)) - np.min(r * np.cos(t))  # along y
+    B = 2.0 * np.max(r * np.sin(t))  # 2 max r
     return (L - B) / (L + B)
 
 
@@ -101,15 +113,15 @@ def test_shear_reduction_reproduces_barthes_biesel_rallison(nu):
     gdot, Es = 1.0, 1.0
     c = th.capsule_linear_flow_coefficient(nu)
     E_shear = 0.5 * gdot * np.array([[0.0, 1, 0], [1, 0, 0], [0, 0, 0]])
-    ex, ey, ez = np.eye(3)
+    ex, ey, _ = np.eye(3)
     D_shear = _linear_flow_D(E_shear, c / Es, (ex, ey))
     G = Es / th.young_over_shear(nu)
     bbr = 1.25 * (2 + nu) / (1 + nu) * gdot / G  # Barthes-Biesel & Rallison 1981
     assert D_shear == pytest.approx(bbr, rel=1e-6)
     assert th.capsule_deformation_shear(gdot / Es, nu) == pytest.approx(bbr, rel=1e-12)
-    # the same construction in uniaxial extension gives the extensional result
+    # the same construction in uniaxial extension (along y) gives the extensional result
     e = 1.0
-    E_ext = e * np.diag([2.0, -1.0, -1.0])
+    E_ext = e * np.diag([-1.0, 2.0, -1.0])
     assert _linear_flow_D(E_ext, c / Es, (ex, ey)) == pytest.approx(
         th.capsule_deformation_extensional(e / Es, nu), rel=1e-6
     )
@@ -183,12 +195,13 @@ def test_capsule_membrane_equilibrium_and_constitutive_consistency(nu):
 def test_capsule_material_points_lie_on_first_order_shape():
     Ca_f, nu, a = 1e-4, 0.5, 1.0
     t0 = np.linspace(0, math.pi, 33)
-    x, s = th.capsule_material_positions_extensional(t0, Ca_f, nu, a)
-    r, tt = np.hypot(x, s), np.arctan2(s, x)
+    r, y = th.capsule_material_positions_extensional(t0, Ca_f, nu, a)
+    R, tt = np.hypot(r, y), np.arctan2(r, y)  # theta from +y
     f = th.capsule_p2_amplitude_extensional(Ca_f, nu)
-    np.testing.assert_allclose(r, a * (1 + f * th.legendre_p2(np.cos(tt))), atol=20 * f**2)
-    xs, ss = th.capsule_shape_extensional(tt, Ca_f, nu, a)
-    np.testing.assert_allclose(np.hypot(xs, ss), r, atol=20 * f**2)
+    np.testing.assert_allclose(R, a * (1 + f * th.legendre_p2(np.cos(tt))), atol=20 * f**2)
+    rs, ys = th.capsule_shape_extensional(tt, Ca_f, nu, a)
+    np.testing.assert_allclose(np.hypot(rs, ys), R, atol=20 * f**2)
+    np.testing.assert_allclose(np.arctan2(rs, ys), tt, atol=1e-14)
 
 
 # --------------------------------------------------------------------------
@@ -210,11 +223,9 @@ def test_drop_limits_and_shear_reduction():
         assert th.drop_deformation_extensional(Ca, lam) == pytest.approx(3 * taylor, rel=1e-14)
         # linear-flow construction r = 1 + c n.E.n
         c = th.drop_linear_flow_coefficient(lam) * Ca  # mu a/gamma = Ca/e with e = 1
-        E_ext = np.diag([2.0, -1.0, -1.0])
+        E_ext = np.diag([-1.0, 2.0, -1.0])  # extension along y
         ex, ey, _ = np.eye(3)
-        assert _linear_flow_D(E_ext, c, (ex, ey)) == pytest.approx(
-            th.drop_deformation_extensional(Ca, lam), rel=1e-6
-        )
+        assert _linear_flow_D(E_ext, c, (ex, ey)) == pytest.approx(th.drop_deformation_extensional(Ca, lam), rel=1e-6)
         E_sh = 0.5 * np.array([[0.0, 1, 0], [1, 0, 0], [0, 0, 0]])
         assert _linear_flow_D(E_sh, c, (ex, ey)) == pytest.approx(taylor, rel=1e-6)
     D = th.drop_deformation_extensional(np.array([1e-3, 2e-3]), 2.0)
@@ -235,9 +246,9 @@ def test_spherical_drop_lambda_one_is_invisible():
     t = np.linspace(0, math.pi, 17)
     un, ut = th.spherical_drop_velocity_extensional(t, 1.0, e=0.5, a=2.0)
     c, s = np.cos(t), np.sin(t)
-    ux, us = 0.5 * 2 * (2.0 * c), -0.5 * (2.0 * s)  # u_inf on r = 2
-    np.testing.assert_allclose(un, ux * c + us * s, atol=1e-14)
-    np.testing.assert_allclose(ut, -ux * s + us * c, atol=1e-14)
+    ur, uy = -0.5 * (2.0 * s), 0.5 * 2 * (2.0 * c)  # u_inf = e (-r, 2y) on R = 2
+    np.testing.assert_allclose(un, ur * s + uy * c, atol=1e-14)  # n = (sin, cos)
+    np.testing.assert_allclose(ut, ur * c - uy * s, atol=1e-14)  # e_theta = (cos, -sin)
     np.testing.assert_allclose(th.drop_steady_interface_velocity_extensional(t, 1e15), 0.0, atol=1e-14)
 
 
@@ -264,7 +275,7 @@ def _random_E(rng):
 def test_rigid_sphere_flow_solves_stokes_with_no_slip():
     rng = np.random.default_rng(0)
     E, mu, a = _random_E(rng), 1.7, 0.9
-    fun = lambda X: th.rigid_sphere_flow(X, E, mu, a)  # noqa: E731
+    fun = lambda X: th.rigid_sphere_flow(X, E, mu, a)
     d = rng.normal(size=(20, 3))
     X = d / np.linalg.norm(d, axis=1, keepdims=True) * rng.uniform(1.2 * a, 3 * a, size=(20, 1))
     h = 1e-3
@@ -298,27 +309,27 @@ def test_rigid_sphere_flow_solves_stokes_with_no_slip():
 
 def test_axisymmetric_flow_and_traction_match_cartesian():
     mu, e, a = 0.8, 1.3, 1.2
-    E = e * np.diag([2.0, -1.0, -1.0])
-    x = np.array([0.3, 1.5, -2.0, 0.0])
-    s = np.array([1.4, 0.2, 0.9, 2.5])
-    ux, us, p = th.rigid_sphere_flow_extensional(x, s, mu, e, a)
-    u3, p3 = th.rigid_sphere_flow(np.stack([x, s, 0 * x], -1), E, mu, a)
-    np.testing.assert_allclose(ux, u3[:, 0], rtol=1e-13)
-    np.testing.assert_allclose(us, u3[:, 1], rtol=1e-13)
+    E = e * np.diag([-1.0, 2.0, -1.0])  # extension along y
+    r = np.array([1.4, 0.2, 0.9, 2.5])
+    y = np.array([0.3, 1.5, -2.0, 0.0])
+    ur, uy, p = th.rigid_sphere_flow_extensional(r, y, mu, e, a)
+    u3, p3 = th.rigid_sphere_flow(np.stack([r, y, 0 * r], -1), E, mu, a)
+    np.testing.assert_allclose(ur, u3[:, 0], rtol=1e-13)
+    np.testing.assert_allclose(uy, u3[:, 1], rtol=1e-13)
     np.testing.assert_allclose(p, p3, rtol=1e-13)
     t = np.linspace(0, math.pi, 13)
     tr = th.rigid_sphere_traction_extensional(t, mu, e)
-    n = np.stack([np.cos(t), np.sin(t), 0 * t], -1)
+    n = np.stack([np.sin(t), np.cos(t), 0 * t], -1)
     f = 5 * mu * n @ E.T
-    np.testing.assert_allclose(tr.f_x, f[:, 0], atol=1e-13)
-    np.testing.assert_allclose(tr.f_sigma, f[:, 1], atol=1e-13)
+    np.testing.assert_allclose(tr.f_r, f[:, 0], atol=1e-13)
+    np.testing.assert_allclose(tr.f_y, f[:, 1], atol=1e-13)
     np.testing.assert_allclose(tr.f_n, 10 * mu * e * th.legendre_p2(np.cos(t)), atol=1e-13)
     np.testing.assert_allclose(tr.f_theta, -15 * mu * e * np.sin(t) * np.cos(t), atol=1e-13)
     np.testing.assert_allclose(tr.p, th.rigid_sphere_surface_pressure_extensional(t, mu, e), atol=1e-13)
-    _, _, p_surf = th.rigid_sphere_flow_extensional(a * np.cos(t), a * np.sin(t), mu, e, a)
+    _, _, p_surf = th.rigid_sphere_flow_extensional(a * np.sin(t), a * np.cos(t), mu, e, a)
     np.testing.assert_allclose(tr.p, p_surf, atol=1e-12)
     dist = th.rigid_sphere_traction_extensional(t, mu, e, part="disturbance")
-    np.testing.assert_allclose(dist.f_x, 0.6 * tr.f_x, atol=1e-13)
+    np.testing.assert_allclose(dist.f_y, 0.6 * tr.f_y, atol=1e-13)
     with pytest.raises(ValueError):
         th.rigid_sphere_traction_extensional(t, part="bogus")
 
@@ -329,7 +340,7 @@ def test_rigid_sphere_force_and_stresslet():
     t = np.arccos(c)
     tr = th.rigid_sphere_traction_extensional(t, mu, e)
     dS = 2 * math.pi * a**2 * w
-    assert np.sum(tr.f_x * dS) == pytest.approx(0.0, abs=1e-13)
-    # S_xx = int x f_x dS = (20/3) pi mu a^3 E_xx, E_xx = 2e
-    Sxx = np.sum(a * c * tr.f_x * dS)
-    assert Sxx == pytest.approx(th.rigid_sphere_stresslet_coefficient() * mu * a**3 * 2 * e, rel=1e-13)
+    assert np.sum(tr.f_y * dS) == pytest.approx(0.0, abs=1e-13)
+    # S_yy = int y f_y dS = (20/3) pi mu a^3 E_yy, E_yy = 2e
+    Syy = np.sum(a * c * tr.f_y * dS)
+    assert Syy == pytest.approx(th.rigid_sphere_stresslet_coefficient() * mu * a**3 * 2 * e, rel=1e-13)

@@ -39,8 +39,8 @@ $t_{cap}$ differently. With the RBC section's definition, its $\omega=2.5$ is $2
 rad/s, i.e. 1.68 MHz. The quoted "~10 MHz" holds only if $1.06\cdot10^7$ is read as a frequency in Hz.
 The statement "$\omega<t_{cap}^{-1}$" fails in either unit ($\omega t_{cap}=2.5$ or 3.6). At that frequency a
 sphere's $|V_m|/\frac32E_0a=1/|1+2.5(\frac12+\sigma_r^{-1})i|=0.27$ (0.37 if $\omega$ is read in units of §2.3's
-$1/t_{cap}$; see `docs/rbc_parameters.md`). Here everything is in $t_e$;
-scenes accept $\omega$ in $1/t_e$, $1/t_{cap}$ or $1/(\hat C_mt_e)$ (`scene.py`, `omega_unit`).
+$1/t_{cap}$; see `docs/method/rbc_parameters.md`). Here everything is in $t_e$;
+scenes accept $\omega$ in $1/t_e$, $1/t_{cap}$ or $1/(\hat C_mt_e)$ (`capjax.scene`, `electric.omega_unit`).
 
 **AC periodic state.** In $E_0\cos\omega t$ every field is $\mathrm{Re}(\hat F e^{i\omega t})$ and
 $d/dt\to i\omega$: the full form becomes the static problem with complex conductivities,
@@ -50,11 +50,14 @@ simplified form $\sigma_rE_{n,i}=E_{n,e}=(\hat G_m+i\omega\hat C_m)V_m$ (`period
 
 from __future__ import annotations
 
+import abc
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from .._checks import check_range
 from .laplace import LaplaceOperators
 from .potential import MembraneFields, coupled_fields, fields_given_potential
 
@@ -67,6 +70,12 @@ class MembraneElectrics(eqx.Module):
     capacitance: Float[Array, ""] | float
     permittivity_ratio: Float[Array, ""] | float = 1.0
     conductance: Float[Array, ""] | float = 0.0
+
+    def __check_init__(self):
+        check_range("electric.sigma_r", self.conductivity_ratio, 1e-6, 1e6, lo_open=True)
+        check_range("electric.eps_r", self.permittivity_ratio, 0.0, 1e6, lo_open=True)
+        check_range("electric.Cm", self.capacitance, 0.0, 1e9, lo_open=True)
+        check_range("electric.Gm", self.conductance, 0.0, 1e9)
 
 
 def charging_time(params: MembraneElectrics):
@@ -190,9 +199,64 @@ def evaluate_phasor(fields: MembraneFields, omega, t) -> MembraneFields:
     return jax.tree_util.tree_map(lambda a: jnp.real(a * phase), fields)
 
 
+# ---------------------------------------------------------------------------
+# the charging laws as objects (what `applied.ElectricField` integrates)
+# ---------------------------------------------------------------------------
+
+
+class AbstractCharging(eqx.Module):
+    r"""A charging law: the membrane charge state it integrates in time, its rate, and its
+    periodic state in $E_0\cos\omega t$. A new law is a new final subclass."""
+
+    @abc.abstractmethod
+    def initial_charge(self, n: int) -> ChargeState | Float[Array, " n1"]:
+        """The charge state of an uncharged membrane on `n + 1` nodes (the field just switched on)."""
+
+    @abc.abstractmethod
+    def rate(
+        self, ops: LaplaceOperators, charge, e0, params: MembraneElectrics
+    ) -> tuple[ChargeState | Float[Array, " n1"], MembraneFields]:
+        """The charge state's rate (time in $t_e$) and the instantaneous fields in the field $E_0$ `e0`."""
+
+    @abc.abstractmethod
+    def periodic_state(self, ops: LaplaceOperators, omega, params: MembraneElectrics) -> MembraneFields:
+        """The complex amplitudes of the periodic state at angular frequency `omega` (in $1/t_e$)."""
+
+
+class FullCharging(AbstractCharging):
+    r"""The full current continuity with charge relaxation in both fluids; state `ChargeState`
+    $(q_e,q)$ (`charge_rate`; periodic state with $\kappa=\frac{\sigma_r+i\omega\epsilon_r}{1+i\omega}$)."""
+
+    def initial_charge(self, n: int) -> ChargeState:
+        return ChargeState.uncharged(n)
+
+    def rate(self, ops, charge, e0, params):
+        return charge_rate(ops, charge, e0, params)
+
+    def periodic_state(self, ops, omega, params):
+        return periodic_state(ops, omega, params, relaxation=True)
+
+
+class SimplifiedCharging(AbstractCharging):
+    r"""The simplified (RBC) law $\hat C_m\dot V_m=E_{n,e}-\hat G_mV_m$, the fluids relaxing at once;
+    state $V_m$ (`transmembrane_rate`; periodic state with $\kappa=\sigma_r$)."""
+
+    def initial_charge(self, n: int) -> Float[Array, " n1"]:
+        return jnp.zeros(n + 1)
+
+    def rate(self, ops, charge, e0, params):
+        return transmembrane_rate(ops, charge, e0, params)
+
+    def periodic_state(self, ops, omega, params):
+        return periodic_state(ops, omega, params, relaxation=False)
+
+
 __all__ = [
+    "AbstractCharging",
     "ChargeState",
+    "FullCharging",
     "MembraneElectrics",
+    "SimplifiedCharging",
     "charge_rate",
     "charge_state_from_potential",
     "charging_time",

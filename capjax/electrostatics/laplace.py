@@ -18,16 +18,16 @@ so that Gauss' identity reads $K[1]=-\tfrac12$ on the surface ($-1$ inside, $0$ 
 $\Delta\sigma=\sigma-\sigma_0$, $w=1-\cos\phi$ and $L_{n,k}=\int_0^{2\pi}w^kR^{-n}d\phi$
 (`kernels.ring.ring_integrals_w`, free of cancellation next to the target). With
 $\mathbf X\cdot\mathbf n=\nu+\beta w$, $\nu=\hat xn_x+\Delta\sigma n_\sigma=O(d^2)$, $\beta=\sigma_0n_\sigma$ (source
-normal) and $\mathbf X\cdot\mathbf n_0=\nu_0-\sigma n_{0\sigma}w$, $\nu_0=\hat xn_{0x}+\Delta\sigma n_{0\sigma}$ (target normal),
-the operators are $\int k\,f\,dl$ over the meridian with
+normal) and $\mathbf X\cdot\mathbf n_0=\nu_0-\sigma n_{0\sigma}w$, $\nu_0=\hat xn_{0x}+\Delta\sigma n_{0\sigma}$
+(target normal), the operators are $\int k\,f\,dl$ over the meridian with
 
 $$k_S=\frac{\sigma L_{1,0}}{4\pi},\qquad k_K=-\frac{\sigma(\nu L_{3,0}+\beta L_{3,1})}{4\pi},\qquad
 k_{K'}=\frac{\sigma(\nu_0L_{3,0}-\sigma n_{0\sigma}L_{3,1})}{4\pi}.$$
 
 **Hypersingular operator (Maue's identity).** $\nabla_0D[\nu]=\nabla_0\times\mathbf A$ with
 $\mathbf A=\int G^E\,\mathbf n\times\nabla_s\nu\,dS$ (Maue 1949; Nédélec 2001, §3.3). On an
-axisymmetric surface $\mathbf n\times\mathbf t=-\mathbf e_\phi$, so $\mathbf A=-\tilde A\,\mathbf e_\phi$ with the weakly
-singular azimuthal single layer
+axisymmetric surface $\mathbf n\times\mathbf t=-\mathbf e_\phi$, so $\mathbf A=-\tilde A\,\mathbf e_\phi$ with the
+weakly singular azimuthal single layer
 
 $$\tilde A[\nu_s](\mathbf x_0)=\frac1{4\pi}\int\nu_s\,\sigma\,(L_{1,0}-L_{1,1})\,dl,\qquad \nu_s=\frac{d\nu}{ds},$$
 
@@ -78,7 +78,8 @@ def single_layer_kernel(g: RingGeometry, l1=None) -> Float[Array, "n1 q"]:
 
 
 def double_layer_kernel(g: RingGeometry, l3=None) -> Float[Array, "n1 q"]:
-    r"""$k_K=-\sigma(\nu L_{3,0}+\beta L_{3,1})/4\pi$: ring-integrated $\mathbf n\cdot\nabla_{\mathbf x}G^E$ (source normal)."""
+    r"""$k_K=-\sigma(\nu L_{3,0}+\beta L_{3,1})/4\pi$: ring-integrated $\mathbf n\cdot\nabla_{\mathbf x}G^E$
+    (source normal)."""
     l3 = _L(g, 3, 1) if l3 is None else l3
     nu = g.xhat * g.n_x + g.dsigma * g.n_sigma
     be = g.sigma0 * g.n_sigma
@@ -86,8 +87,8 @@ def double_layer_kernel(g: RingGeometry, l3=None) -> Float[Array, "n1 q"]:
 
 
 def adjoint_double_layer_kernel(g: RingGeometry, geo: Geometry, l3=None) -> Float[Array, "n1 q"]:
-    r"""$k_{K'}=\sigma(\nu_0L_{3,0}-\sigma n_{0\sigma}L_{3,1})/4\pi$: ring-integrated $\mathbf n_0\cdot\nabla_{\mathbf x_0}G^E$
-    (target normal)."""
+    r"""$k_{K'}=\sigma(\nu_0L_{3,0}-\sigma n_{0\sigma}L_{3,1})/4\pi$: ring-integrated
+    $\mathbf n_0\cdot\nabla_{\mathbf x_0}G^E$ (target normal)."""
     l3 = _L(g, 3, 1) if l3 is None else l3
     n0_r = geo.n_r[:, None]
     n0_y = geo.n_y[:, None]
@@ -96,14 +97,15 @@ def adjoint_double_layer_kernel(g: RingGeometry, geo: Geometry, l3=None) -> Floa
 
 
 def azimuthal_single_layer_kernel(g: RingGeometry, l1=None) -> Float[Array, "n1 q"]:
-    r"""$\sigma(L_{1,0}-L_{1,1})/4\pi=\frac{\sigma}{4\pi}\int_0^{2\pi}\cos\phi\,R^{-1}d\phi$: the $\mathbf e_\phi$ component
-    of the single layer of an azimuthal vector density (vanishes on the axis)."""
+    r"""$\sigma(L_{1,0}-L_{1,1})/4\pi=\frac{\sigma}{4\pi}\int_0^{2\pi}\cos\phi\,R^{-1}d\phi$: the $\mathbf e_\phi$
+    component of the single layer of an azimuthal vector density (vanishes on the axis)."""
     l1 = _L(g, 1, 1) if l1 is None else l1
     return g.sigma * (l1[..., 0] - l1[..., 1]) / _FOUR_PI
 
 
 def _matrix(plan: QuadraturePlan, kernel_dl: Float[Array, "n1 q"], parity: int) -> Float[Array, "n1 n1"]:
-    """Nodal matrix of $\\sum_q k_{iq}f(\\theta_{iq})$ with $f(\\theta_{iq})=f_i+\\Delta f$ (local term on the diagonal)."""
+    """Nodal matrix of $\\sum_q k_{iq}f(\\theta_{iq})$ with $f(\\theta_{iq})=f_i+\\Delta f$ (local term on the
+    diagonal)."""
     d = plan.d_even if parity == EVEN else plan.d_odd
     return jnp.einsum("iq,iqj->ij", kernel_dl, d) + jnp.diag(jnp.sum(kernel_dl, axis=1))
 
@@ -129,7 +131,9 @@ def arc_derivative_matrix(geo: Geometry) -> Float[Array, "n1 n1"]:
     return d_theta / geo.s_t[:, None]
 
 
-def hypersingular_matrix(plan: QuadraturePlan, g: RingGeometry, geo: Geometry, d_ds=None, l1=None) -> Float[Array, "n1 n1"]:
+def hypersingular_matrix(
+    plan: QuadraturePlan, g: RingGeometry, geo: Geometry, d_ds=None, l1=None
+) -> Float[Array, "n1 n1"]:
     r"""$H$ with $H\nu=\partial_{n_0}D[\nu]$ at the nodes, from Maue's identity (module docstring)."""
     d_ds = arc_derivative_matrix(geo) if d_ds is None else d_ds
     a_phi = _matrix(plan, azimuthal_single_layer_kernel(g, l1) * g.dl, ODD)

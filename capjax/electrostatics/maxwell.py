@@ -1,7 +1,8 @@
 r"""Maxwell traction on the membrane (paper eq. estress).
 
 With the Maxwell tensor $\boldsymbol\tau^E=\epsilon\epsilon_0(\mathbf E\mathbf E-\frac12E^2\mathbf I)$ the net electric
-force per area on the membrane is $\Delta\mathbf f^E=\mathbf n\cdot(\boldsymbol\tau^E_e-\boldsymbol\tau^E_i)=\tau_n\mathbf n+\tau_t\mathbf t$,
+force per area on the membrane is
+$\Delta\mathbf f^E=\mathbf n\cdot(\boldsymbol\tau^E_e-\boldsymbol\tau^E_i)=\tau_n\mathbf n+\tau_t\mathbf t$,
 in units of $\epsilon_e\epsilon_0E_0^2$:
 
 $$\tau_n=\tfrac12\big[(E_{n,e}^2-E_{t,e}^2)-\epsilon_r(E_{n,i}^2-E_{t,i}^2)\big],\qquad
@@ -37,7 +38,8 @@ def _stress(f: MembraneFields, eps_r, prod):
 
 
 def maxwell_stress(fields: MembraneFields, eps_r) -> tuple[Float[Array, " n1"], Float[Array, " n1"]]:
-    r"""Normal and tangential components $(\tau_n,\tau_t)$ of $\mathbf n\cdot(\boldsymbol\tau^E_e-\boldsymbol\tau^E_i)$."""
+    r"""Normal and tangential components $(\tau_n,\tau_t)$ of
+    $\mathbf n\cdot(\boldsymbol\tau^E_e-\boldsymbol\tau^E_i)$."""
     return _stress(fields, eps_r, lambda a, b: a * b)
 
 

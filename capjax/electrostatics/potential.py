@@ -23,8 +23,8 @@ $$\Big[\frac{\kappa+1}{2}I+(\kappa-1)K'\Big]\mu=g-(\kappa-1)\,b,$$
 
 whose eigenvalues on a sphere are $\frac{l\kappa+l+1}{2l+1}$ (between $1$ and $\frac{\kappa+1}2$), so
 it is well conditioned for any finite positive (or complex, $\mathrm{Re}\,\kappa>0$) $\kappa$: no
-first-kind single-layer inversion, as the paper's direct Green formulation (eqs. ponieeqns) needs. $\int\mu\,dS=\int g\,dS$: with $g=0$ the
-membrane carries no net charge. Tangential fields are spectral arc derivatives,
+first-kind single-layer inversion, as the paper's direct Green formulation (eqs. ponieeqns) needs.
+$\int\mu\,dS=\int g\,dS$: with $g=0$ the membrane carries no net charge. Tangential fields are spectral arc derivatives,
 $E_t=-dV/ds$ (along $\mathbf t$, north to south), zero at the poles.
 
 The same unknowns with an unknown $V_m$ and a membrane law $E_{n,e}-cV_m=h$ give the coupled
@@ -38,7 +38,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float, Shaped
+from jaxtyping import Array, ArrayLike, Float, Shaped
 
 from ..geometry import spectral
 from ..geometry.meridian import geometry
@@ -100,8 +100,8 @@ def fields_given_potential(
     ops: LaplaceOperators,
     vm: Shaped[Array, " n1"],
     ratio,
-    e0=1.0,
-    source=0.0,
+    e0: ArrayLike = 1.0,
+    source: ArrayLike = 0.0,
 ) -> MembraneFields:
     r"""Fields for a given transmembrane potential $V_m$ under $E_{n,e}-\kappa E_{n,i}=g$.
 
@@ -119,9 +119,9 @@ def coupled_fields(
     ops: LaplaceOperators,
     ratio,
     admittance,
-    e0=1.0,
-    source=0.0,
-    membrane_source=0.0,
+    e0: ArrayLike = 1.0,
+    source: ArrayLike = 0.0,
+    membrane_source: ArrayLike = 0.0,
     gauge: bool = False,
 ) -> MembraneFields:
     r"""Fields when $V_m$ is unknown too, fixed by a membrane law $E_{n,e}-c\,V_m=h$.

@@ -6,6 +6,8 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from .._checks import check_range
+
 
 class AbstractFarField(eqx.Module):
     def velocity(self, r: Array, y: Array) -> Float[Array, "n1 2"]:
@@ -26,6 +28,9 @@ class Extensional(AbstractFarField):
     biaxial extension (compression along the axis)."""
 
     rate: Float[Array, ""] | float
+
+    def __check_init__(self):
+        check_range("Ca_f", self.rate, -10.0, 10.0)
 
     def velocity(self, r, y):
         return jnp.stack([-self.rate * r, 2.0 * self.rate * y], -1)

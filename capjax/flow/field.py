@@ -6,8 +6,10 @@ solution $\mathbf u$ on the membrane (Pozrikidis 1992, *Boundary integral and si
 methods*, §5.3 (the interior form is his eq. 5.3.5 per the project brief), and ch. 4 for
 the pressure; both rederived from the reciprocal theorem for this sign convention):
 
-$$\mathbf u(\mathbf x_0)=\frac1{\lambda_0}\Big[\mathbf u^\infty(\mathbf x_0)-\frac1{8\pi}\int\mathbf G\cdot\Delta\mathbf f\,dS
-+\frac{1-\lambda}{8\pi}\int\mathbf u\cdot\mathbf T\cdot\mathbf n\,dS\Big],\qquad \lambda_0=\begin{cases}1&\text{outside}\\\lambda&\text{inside}\end{cases}$$
+$$\mathbf u(\mathbf x_0)=\frac1{\lambda_0}\Big[\mathbf u^\infty(\mathbf x_0)
+-\frac1{8\pi}\int\mathbf G\cdot\Delta\mathbf f\,dS
++\frac{1-\lambda}{8\pi}\int\mathbf u\cdot\mathbf T\cdot\mathbf n\,dS\Big],\qquad
+\lambda_0=\begin{cases}1&\text{outside}\\\lambda&\text{inside}\end{cases}$$
 
 $$p(\mathbf x_0)=p^\infty(\mathbf x_0)+\frac1{8\pi}\int\frac{2\mathbf X\cdot\Delta\mathbf f}{R^3}\,dS
 +\frac{1-\lambda}{8\pi}\int u_j\,4\Big(-\frac{\delta_{jk}}{R^3}+\frac{3X_jX_k}{R^5}\Big)n_k\,dS$$
@@ -51,7 +53,7 @@ from ..geometry.meridian import Geometry
 from ..geometry.spectral import EVEN, ODD
 from ..kernels import stokes
 from ..kernels.ring import ring_integrals_w
-from .boundary_integral import interface_velocity, is_unit_ratio
+from .boundary_integral import interface_velocity, resolve_viscosity_ratio
 from .farfield import AbstractFarField
 from .pressure import farfield_pressure
 
@@ -91,7 +93,9 @@ def gauss_panels(n: int, order: int) -> tuple[np.ndarray, np.ndarray]:
     return th.ravel(), np.tile(0.5 * h * w, n)
 
 
-def refine(geo: Geometry, jump: Float[Array, "n1 2"], velocity: Float[Array, "n1 2"], order: int = 8) -> MeridianSources:
+def refine(
+    geo: Geometry, jump: Float[Array, "n1 2"], velocity: Float[Array, "n1 2"], order: int = 8
+) -> MeridianSources:
     """Spectral interpolation of geometry and densities to the `order`-point Gauss panels."""
     n = geo.n
     th, w = gauss_panels(n, order)
@@ -137,7 +141,8 @@ def _ring(src: MeridianSources, sigma0: Float[Array, ""], x0: Float[Array, ""]) 
 
 def _point(src: MeridianSources, sigma0, x0, with_double_layer: bool):
     r"""Single- and double-layer velocity and pressure integrals at one target
-    $(\sigma_0,x_0)$: $\int\mathbf G\cdot\Delta\mathbf f\,dS$, $\int\mathbf u\cdot\mathbf T\cdot\mathbf n\,dS$ and their pressures.
+    $(\sigma_0,x_0)$: $\int\mathbf G\cdot\Delta\mathbf f\,dS$, $\int\mathbf u\cdot\mathbf T\cdot\mathbf n\,dS$ and their
+    pressures.
 
     The kernels are those of `kernels.stokes.single_layer_kernel`, `double_layer_kernel`
     and `flow.pressure.*_pressure_kernel`, assembled here from one evaluation of
@@ -195,7 +200,7 @@ def flow_field_from_densities(
     traction_jump: Float[Array, "n1 2"],
     velocity: Float[Array, "n1 2"],
     points: Float[Array, "P 2"],
-    viscosity_ratio=1.0,
+    viscosity_ratio: float | Float[Array, ""] | None = 1.0,
     farfield: AbstractFarField | None = None,
     *,
     order: int = 8,
@@ -208,8 +213,10 @@ def flow_field_from_densities(
     `min_distance` defaults to half the largest node spacing, $\frac12\max_j s_\theta\pi/N$;
     `order` Gauss points per node interval; `batch_size` targets are evaluated at once
     (memory $\propto$ `batch_size`$\times N\times$`order`). Compiled once per shape
-    (`equinox.filter_jit`); a concrete $\lambda=1$ leaves the double layer out."""
-    unit = is_unit_ratio(viscosity_ratio)
+    (`equinox.filter_jit`); matched viscosities (`viscosity_ratio` 1 or None, see
+    `boundary_integral.resolve_viscosity_ratio`) leave the double layer out."""
+    lam = resolve_viscosity_ratio(viscosity_ratio)
+    unit = lam is None
     pts = jnp.asarray(points, dtype=jnp.float64).reshape(-1, 2)
     n_pts = pts.shape[0]
     # pad to a multiple of batch_size: one compilation serves any number of points up to it
@@ -222,7 +229,7 @@ def flow_field_from_densities(
         jnp.asarray(traction_jump),
         jnp.asarray(velocity),
         pts,
-        jnp.asarray(viscosity_ratio, dtype=jnp.float64),
+        jnp.asarray(1.0 if unit else lam, dtype=jnp.float64),
         farfield,
         jnp.asarray(dmin, dtype=jnp.float64),
         unit,

@@ -27,10 +27,11 @@ $$p^{out/in}=p^\infty+\frac1{8\pi}\,\mathrm{PV}\!\!\int\mathbf P\cdot\mathbf q\,
 **$\lambda\neq1$ without the hypersingular double-layer pressure.** Regard the interior
 flow $(\mathbf u,p^{in})$ of viscosity $\lambda$ as a flow $(\mathbf u,p^{in}/\lambda)$ of viscosity 1. The composite
 flow is then a viscosity-1 Stokes flow with continuous velocity and traction jump
-$\Delta\mathbf f'=\mathbf f^{out}-\mathbf f^{in}/\lambda=\Delta\mathbf f+\mathbf c$, $\mathbf c=(1-1/\lambda)\mathbf f^{in}$, so
-$\mathbf u=\mathbf u^\infty-\frac1{8\pi}S\Delta\mathbf f'$ everywhere and $p^{out}$ is the single-layer pressure of
-$\Delta\mathbf f'$. The interior representation on the surface,
-$\frac12\mathbf u=\frac1{8\pi\lambda}S\mathbf f^{in}-\frac1{8\pi}D\mathbf u$, gives the interior Dirichlet-to-Neumann map
+$\Delta\mathbf f'=\mathbf f^{out}-\mathbf f^{in}/\lambda=\Delta\mathbf f+\mathbf c$,
+$\mathbf c=(1-1/\lambda)\mathbf f^{in}$, so $\mathbf u=\mathbf u^\infty-\frac1{8\pi}S\Delta\mathbf f'$ everywhere
+and $p^{out}$ is the single-layer pressure of $\Delta\mathbf f'$. The interior representation on the surface,
+$\frac12\mathbf u=\frac1{8\pi\lambda}S\mathbf f^{in}-\frac1{8\pi}D\mathbf u$, gives the interior
+Dirichlet-to-Neumann map
 
 $$S\,\mathbf c=(\lambda-1)\,(4\pi\mathbf u+D\mathbf u)$$
 
@@ -41,15 +42,16 @@ space is deflated by solving $(S+\mathbf n\langle\mathbf n,\cdot\rangle)\mathbf 
 
 **Interior pressure from the normal-stress jump.** $\mathbf u$ is continuous, so its tangential
 derivatives and hence $\nabla_s\cdot\mathbf u=(\mathbf I-\mathbf{nn}):\nabla\mathbf u$ are the same on both sides;
-$\nabla\cdot\mathbf u=0$ then gives the same $\mathbf n\cdot\partial_n\mathbf u=-\nabla_s\cdot\mathbf u$ on both sides, and
-$\Delta\mathbf f\cdot\mathbf n=\sigma^{out}_{nn}-\sigma^{in}_{nn}=p^{in}-p^{out}+2(1-\lambda)\,\mathbf n\cdot\partial_n\mathbf u$:
+$\nabla\cdot\mathbf u=0$ then gives the same $\mathbf n\cdot\partial_n\mathbf u=-\nabla_s\cdot\mathbf u$ on both
+sides, and $\Delta\mathbf f\cdot\mathbf n=\sigma^{out}_{nn}-\sigma^{in}_{nn}
+=p^{in}-p^{out}+2(1-\lambda)\,\mathbf n\cdot\partial_n\mathbf u$:
 
 $$p^{in}=p^{out}+\Delta\mathbf f\cdot\mathbf n+2(1-\lambda)\,\nabla_s\cdot\mathbf u,\qquad
 \nabla_s\cdot\mathbf u=\mathbf t\cdot\frac{d\mathbf u}{ds}+\frac{u_r}{r}.$$
 
-(Written with $\partial u_n/\partial n=-\nabla_s\cdot\mathbf u$ the last term is $-2(1-\lambda)\partial u_n/\partial n$.)
-Checked against Laplace's law, the translating sphere, the rigid sphere in strain and
-Taylor's spherical drop in extension (`tests/test_pressure.py`).
+(Written with $\partial u_n/\partial n=-\nabla_s\cdot\mathbf u$ the last term is
+$-2(1-\lambda)\partial u_n/\partial n$.) Checked against Laplace's law, the translating sphere, the rigid
+sphere in strain and Taylor's spherical drop in extension (`tests/test_pressure.py`).
 
 **Accuracy** (`tests/test_pressure.py`). Spheres: $10^{-11}$–$10^{-10}$ (the default
 `QuadratureRule` leaves a $\sim10^{-10}$ floor at the node next to each pole, whose panel
@@ -62,9 +64,9 @@ $N=32$ on the discocyte ($10^{-5}$ relative), $\sim10^{-9}$ at $N=64$.
 **The paper's formulas** (its eq. pressure): the interior double-layer coefficient
 $\lambda(1-\lambda)$ should be $(1-\lambda)$ (Pozrikidis 1992 §5.3: the interior flow of $\lambda\mathbf u$
 at viscosity 1 has pressure $p^{in}$; the interior pressures of the drop tests agree only
-so), and its $-\frac1{8\pi}\int\Delta\mathbf f\cdot\mathbf p$ with $\mathbf p=2\hat{\mathbf x}/|\hat{\mathbf x}|^3$ has the right sign
-only for $\hat{\mathbf x}=\mathbf x_0-\mathbf x$ (Pozrikidis' $p_i(\mathbf x_0,\mathbf x)$), the opposite of the
-$\hat{\mathbf x}=\mathbf x-\mathbf x_0$ of its velocity kernels.
+so), and its $-\frac1{8\pi}\int\Delta\mathbf f\cdot\mathbf p$ with $\mathbf p=2\hat{\mathbf x}/|\hat{\mathbf x}|^3$ has
+the right sign only for $\hat{\mathbf x}=\mathbf x_0-\mathbf x$ (Pozrikidis' $p_i(\mathbf x_0,\mathbf x)$), the opposite
+of the $\hat{\mathbf x}=\mathbf x-\mathbf x_0$ of its velocity kernels.
 """
 
 from __future__ import annotations
@@ -80,7 +82,7 @@ from ..geometry.spectral import EVEN, ODD
 from ..kernels import stokes
 from ..kernels.quadrature import QuadraturePlan
 from ..kernels.ring import ring_integrals_w
-from .boundary_integral import interface_velocity, is_unit_ratio
+from .boundary_integral import interface_velocity, resolve_viscosity_ratio
 from .farfield import AbstractFarField
 
 
@@ -114,11 +116,12 @@ def single_layer_pressure_kernel(g: stokes.RingGeometry) -> Float[Array, "... 2"
 def double_layer_pressure_kernel(g: stokes.RingGeometry) -> Float[Array, "... 2"]:
     r"""Ring-integrated $\sigma\int_0^{2\pi}\Pi_{jk}n_k\,d\phi$ (density components r, y) with
     $\Pi_{jk}=4(-\delta_{jk}/R^3+3X_jX_k/R^5)$, the pressure of the double layer
-    $\int\mathbf u\cdot\mathbf T\cdot\mathbf n\,dS$ (Pozrikidis 1992 ch. 2 and 4, the stresslet's pressure; sign checked symbolically:
-    $\nabla_0(\Pi_{jk}q_jn_k)=\nabla_0^2(T_{ijk}q_jn_k)$). With $\nu=\hat xn_x+\Delta\sigma n_\sigma$,
+    $\int\mathbf u\cdot\mathbf T\cdot\mathbf n\,dS$ (Pozrikidis 1992 ch. 2 and 4, the stresslet's pressure; sign checked
+    symbolically: $\nabla_0(\Pi_{jk}q_jn_k)=\nabla_0^2(T_{ijk}q_jn_k)$). With $\nu=\hat xn_x+\Delta\sigma n_\sigma$,
     $\beta=\sigma_0n_\sigma$:
 
-    $\Pi_\sigma=4\sigma[-n_\sigma L_{30}+3(\Delta\sigma\nu L_{50}+(\Delta\sigma\beta+\sigma_0\nu)L_{51}+\sigma_0\beta L_{52})]$,
+    $\Pi_\sigma=4\sigma[-n_\sigma L_{30}
+    +3(\Delta\sigma\nu L_{50}+(\Delta\sigma\beta+\sigma_0\nu)L_{51}+\sigma_0\beta L_{52})]$,
     $\Pi_x=4\sigma[-n_xL_{30}+3\hat x(\nu L_{50}+\beta L_{51})]$.
 
     Hypersingular on the surface: use it off the membrane only."""
@@ -137,7 +140,9 @@ def _density(plan: QuadraturePlan, f: Float[Array, "n1 2"]) -> Float[Array, "n1 
     return jnp.stack([plan.odd(f[:, 0]), plan.even(f[:, 1])], -1)
 
 
-def single_layer_pressure_pv(plan: QuadraturePlan, g: stokes.RingGeometry, q: Float[Array, "n1 2"]) -> Float[Array, " n1"]:
+def single_layer_pressure_pv(
+    plan: QuadraturePlan, g: stokes.RingGeometry, q: Float[Array, "n1 2"]
+) -> Float[Array, " n1"]:
     r"""$\mathrm{PV}\int\mathbf P\cdot\mathbf q\,dS$ at every node (symmetric graded panels, see the module doc)."""
     P = single_layer_pressure_kernel(g)
     return jnp.sum(g.dl * jnp.sum(P * _density(plan, q), -1), axis=1)
@@ -155,9 +160,9 @@ def single_layer_matrix(plan: QuadraturePlan, g: stokes.RingGeometry) -> Float[A
 
 
 def surface_divergence(geo: Geometry, u: Float[Array, "n1 2"]) -> Float[Array, " n1"]:
-    r"""$\nabla_s\cdot\mathbf u=(\mathbf I-\mathbf{nn}):\nabla\mathbf u=\mathbf t\cdot\frac{d\mathbf u}{ds}+\frac{u_r}{r}$ of a velocity
-    on the membrane (normal part included: $=\nabla_s\cdot\mathbf u_t+(k_s+k_\phi)u_n$). At a pole
-    $u_r/r\to\partial_\theta u_r/r_\theta$ (double-`where`)."""
+    r"""$\nabla_s\cdot\mathbf u=(\mathbf I-\mathbf{nn}):\nabla\mathbf u
+    =\mathbf t\cdot\frac{d\mathbf u}{ds}+\frac{u_r}{r}$ of a velocity on the membrane (normal part included:
+    $=\nabla_s\cdot\mathbf u_t+(k_s+k_\phi)u_n$). At a pole $u_r/r\to\partial_\theta u_r/r_\theta$ (double-`where`)."""
     pole = jnp.asarray(pole_mask(geo.n))
     ur_t = spectral.derivative(u[:, 0], ODD)
     uy_t = spectral.derivative(u[:, 1], EVEN)
@@ -180,7 +185,8 @@ def composite_correction(
     velocity: Float[Array, "n1 2"],
     viscosity_ratio,
 ) -> Float[Array, "n1 2"]:
-    r"""$\mathbf c=(1-1/\lambda)\mathbf f^{in}$ from $(S+\mathbf n\langle\mathbf n,\cdot\rangle)\,\mathbf c=(\lambda-1)(4\pi\mathbf u+D\mathbf u)$,
+    r"""$\mathbf c=(1-1/\lambda)\mathbf f^{in}$ from
+    $(S+\mathbf n\langle\mathbf n,\cdot\rangle)\,\mathbf c=(\lambda-1)(4\pi\mathbf u+D\mathbf u)$,
     $\langle\mathbf n,\mathbf c\rangle=\int\mathbf n\cdot\mathbf c\,dS$ (deflation of $S\mathbf n=0$).
 
     The radial components at the poles (zero by symmetry) are left out of the system."""
@@ -203,26 +209,29 @@ def membrane_pressure(
     geo: Geometry,
     traction_jump: Float[Array, "n1 2"],
     velocity: Float[Array, "n1 2"] | None = None,
-    viscosity_ratio=1.0,
+    viscosity_ratio: float | Float[Array, ""] | None = 1.0,
     p_inf: Float[Array, " n1"] | float = 0.0,
 ) -> MembranePressure:
     r"""Pressure just inside and just outside the membrane at every node.
 
-    $$p^{out}=p^\infty+\frac1{8\pi}\mathrm{PV}\!\!\int\mathbf P\cdot\Delta\mathbf f'\,dS-\frac12\Delta\mathbf f'\cdot\mathbf n,\qquad
+    $$p^{out}=p^\infty+\frac1{8\pi}\mathrm{PV}\!\!\int\mathbf P\cdot\Delta\mathbf f'\,dS
+    -\frac12\Delta\mathbf f'\cdot\mathbf n,\qquad
     p^{in}=p^{out}+\Delta\mathbf f\cdot\mathbf n+2(1-\lambda)\nabla_s\cdot\mathbf u,$$
 
-    $\Delta\mathbf f'=\Delta\mathbf f$ for $\lambda=1$, else $\Delta\mathbf f+\mathbf c$ (`composite_correction`); see the
-    module doc for the derivation (Pozrikidis 1992 §4.1, §5.3).
+    $\Delta\mathbf f'=\Delta\mathbf f$ for $\lambda=1$, else $\Delta\mathbf f+\mathbf c$ (`composite_correction`); see
+    the module doc for the derivation (Pozrikidis 1992 §4.1, §5.3).
 
     `traction_jump` is $\Delta\mathbf f=\mathbf f^{out}-\mathbf f^{in}$ (the membrane load), `velocity` the
     *full* interfacial fluid velocity solving the boundary integral equation (needed for
     $\lambda\neq1$ only; not the normal-projected node velocity of a drop), `p_inf` the
     undisturbed pressure at the nodes. Compiled once per resolution (`equinox.filter_jit`);
-    a concrete $\lambda=1$ compiles the single layer only."""
-    unit = is_unit_ratio(viscosity_ratio)
+    matched viscosities (`viscosity_ratio` 1 or None, see `boundary_integral.resolve_viscosity_ratio`)
+    compile the single layer only."""
+    lam = resolve_viscosity_ratio(viscosity_ratio)
+    unit = lam is None
     if not unit and velocity is None:
         raise ValueError("membrane_pressure: lambda != 1 needs the interfacial velocity")
-    lam = jnp.asarray(viscosity_ratio, dtype=jnp.float64)
+    lam = jnp.asarray(1.0 if unit else lam, dtype=jnp.float64)
     p_inf = jnp.broadcast_to(jnp.asarray(p_inf, dtype=jnp.float64), geo.r.shape)
     return _membrane_pressure(plan, geo, jnp.asarray(traction_jump), velocity, lam, p_inf, unit)
 
@@ -262,7 +271,7 @@ def capsule_pressure(model, state, tr=None) -> MembranePressure:
         jump = jnp.stack([spectral.lowpass(jump[:, 0], ODD), spectral.lowpass(jump[:, 1], EVEN)], -1)
     lam = model.viscosity_ratio
     u = None
-    if not is_unit_ratio(lam):
+    if resolve_viscosity_ratio(lam) is not None:
         u_inf = model.farfield.velocity(state.r, state.y)
         u = interface_velocity(model.plan, geo, jump, u_inf, lam)
     p_inf = farfield_pressure(model.farfield, state.r, state.y)

@@ -90,7 +90,7 @@ def geometry(r: Float[Array, " n1"], y: Float[Array, " n1"]) -> Geometry:
     return Geometry(r=r, y=y, r_t=r_t, y_t=y_t, s_t=s_t, n_r=n_r, n_y=n_y, k_s=k_s, k_phi=k_phi)
 
 
-def surface_divergence_term(geo: Geometry, q: Float[Array, " n1"]) -> Float[Array, " n1"]:
+def surface_divergence_term(geo: Geometry, q: Float[Array, "*batch n1"]) -> Float[Array, "*batch n1"]:
     r"""$\frac{1}{r s_\theta}\partial_\theta(r\,q)$ for an odd field $q$ (a meridional flux per length).
 
     At a pole the limit is $2 q_\theta/s_\theta$."""

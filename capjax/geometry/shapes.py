@@ -6,10 +6,9 @@ equal volume) unless stated otherwise.
 
 from __future__ import annotations
 
+import jax.numpy as jnp
 import numpy as np
 from scipy.interpolate import CubicSpline
-
-import jax.numpy as jnp
 
 from .meridian import centroid, geometry, volume
 from .spectral import nodes
@@ -77,7 +76,9 @@ def _segments_intersect(p: np.ndarray) -> bool:
     d = p[1:][None, :, :]
 
     def orient(u, v, w):
-        return np.sign((v[..., 0] - u[..., 0]) * (w[..., 1] - u[..., 1]) - (v[..., 1] - u[..., 1]) * (w[..., 0] - u[..., 0]))
+        return np.sign(
+            (v[..., 0] - u[..., 0]) * (w[..., 1] - u[..., 1]) - (v[..., 1] - u[..., 1]) * (w[..., 0] - u[..., 0])
+        )
 
     o1 = orient(a, b, c)
     o2 = orient(a, b, d)

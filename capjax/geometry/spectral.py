@@ -15,8 +15,8 @@ differentiation and interpolation converge spectrally and are exact at the poles
 
 from __future__ import annotations
 
-import numpy as np
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 EVEN = 1

@@ -1,1 +1,12 @@
-"""Time integration (diffrax) and termination events."""
+"""Time integration (diffrax), its options, the termination events and the run status."""
+
+from .events import VOLUME_LIMIT as VOLUME_LIMIT
+from .options import SOLVERS as SOLVERS
+from .options import SolveOptions as SolveOptions
+from .options import solver_from_name as solver_from_name
+from .options import solver_name as solver_name
+from .solve import Trajectory as Trajectory
+from .solve import simulate as simulate
+from .solve import timed as timed
+from .status import EVENTS as EVENTS
+from .status import Status as Status

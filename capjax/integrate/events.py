@@ -1,7 +1,7 @@
 r"""Termination conditions: the steady state, and named numerical failures.
 
 Each is a `diffrax.Event` condition; the solve stops at the first that fires
-and `Trajectory.status` names it. A failure never returns a silently wrong
+and `status.Status.decode` names it. A failure never returns a silently wrong
 shape: the trajectory up to the event is kept.
 """
 
@@ -11,43 +11,29 @@ import jax
 import jax.numpy as jnp
 
 from ..geometry import meridian, spectral
+from .status import Status
 
-STEADY = "steady_state"
-POLES_MERGING = "poles_merging"
-MESH_TANGLED = "mesh_tangled"
-NONFINITE = "nonfinite_state"
-RESOLUTION_LOST = "resolution_lost"
-VOLUME_LOST = "volume_lost"
-REASONS = (STEADY, POLES_MERGING, MESH_TANGLED, NONFINITE, RESOLUTION_LOST, VOLUME_LOST)
 # The volume is conserved by the physics; its drift measures the discretisation's failure. 5 %:
-# resolved runs drift by 1e-5 to 1e-2 (docs/paper_extensional.md), while under-resolved ones give
-# plausible-looking shapes with the volume off by 14-38 % (docs/stiff_matrix.md).
+# resolved runs drift by 1e-5 to 1e-2 (benchmarks/reports/paper_extensional.md), while under-resolved ones give
+# plausible-looking shapes with the volume off by 14-38 % (benchmarks/reports/stiff_matrix.md).
 VOLUME_LIMIT = 0.05
 
-DIAGNOSIS = {
-    STEADY: "reached a steady state (max |dx/dt| below the tolerance)",
-    POLES_MERGING: "the poles approached each other (pole distance below the limit): the capsule is collapsing; "
-    "the shape past this point is a numerical artefact",
-    MESH_TANGLED: "the mesh tangled: node spacing collapsed or a node crossed the axis",
-    NONFINITE: "the state became NaN or infinite",
-    RESOLUTION_LOST: "the shape's spectrum stopped decaying (its top quarter above 75 % of the leading coefficient by default, a flat spectrum): "
-    "the membrane wrinkles or buckles below the node spacing (compressive tensions with too little bending "
-    "rigidity) or N is too small; the shape past this point is not resolved: rerun at a larger N or with bending",
-    VOLUME_LOST: "the enclosed volume, conserved by the physics, drifted by more than the limit (5 % by default; `volume_limit`): "
-    "the discretisation has failed (an unresolved or unstable shape, e.g. a buckling membrane without bending "
-    "rigidity); rerun at a larger N or with bending",
-    "max_steps": "the step size collapsed or the run needs more steps (max_steps reached)",
-    "solver_failure": "the solver failed (e.g. the implicit solver's Newton iteration diverged)",
-    "end_time": "reached the end time without a steady state",
-}
 
-
-def make_conditions(vector_field, steady_tol: float, pole_gap: float, spacing_ratio: float,
-                    resolution_limit: float = 0.75, volume0=None, volume_limit: float = VOLUME_LIMIT):
-    """The event conditions, in the order of `REASONS` (`volume0`: the rest volume; None turns the
-    volume check off)."""
+def make_conditions(
+    vector_field,
+    steady_tol: float | None,
+    pole_gap: float,
+    spacing_ratio: float,
+    resolution_limit: float = 0.75,
+    volume0=None,
+    volume_limit: float = VOLUME_LIMIT,
+):
+    """The event conditions keyed by their `Status` (`volume0`: the rest volume; None turns the
+    volume check off; `steady_tol=None` makes the steady-state condition never fire)."""
 
     def steady(t, y, args, **kw):
+        if steady_tol is None:
+            return jnp.array(False)
         # every rate, the membrane charge's included, below the tolerance
         v = vector_field(t, y, args)
         return jnp.max(jnp.stack([jnp.max(jnp.abs(a)) for a in jax.tree.leaves(v)])) < steady_tol
@@ -72,4 +58,11 @@ def make_conditions(vector_field, steady_tol: float, pole_gap: float, spacing_ra
             return jnp.array(False)
         return jnp.abs(meridian.volume(meridian.geometry(y.r, y.y)) / volume0 - 1.0) > volume_limit
 
-    return [steady, poles, tangled, nonfinite, unresolved, volume_lost]
+    return {
+        Status.steady_state: steady,
+        Status.poles_merging: poles,
+        Status.mesh_tangled: tangled,
+        Status.nonfinite_state: nonfinite,
+        Status.resolution_lost: unresolved,
+        Status.volume_lost: volume_lost,
+    }

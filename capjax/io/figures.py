@@ -17,8 +17,16 @@ import numpy as np
 from matplotlib.figure import Figure  # no pyplot: the caller's backend (e.g. Jupyter inline) is left alone
 
 # the paper's sequence for t = 0, then later times, then the steady state
-PAPER_STYLES = [("-", "k"), ("--", "r"), ("-.", "forestgreen"), ((0, (4, 1.5, 1, 1.5, 1, 1.5)), "m"),
-                ((0, (6, 2, 1, 2)), "b"), (":", "C1"), ("-", "C5"), ("--", "C9")]
+PAPER_STYLES = [
+    ("-", "k"),
+    ("--", "r"),
+    ("-.", "forestgreen"),
+    ((0, (4, 1.5, 1, 1.5, 1, 1.5)), "m"),
+    ((0, (6, 2, 1, 2)), "b"),
+    (":", "C1"),
+    ("-", "C5"),
+    ("--", "C9"),
+]
 
 
 def time_indices(ds, times=None, k: int = 5, skip_rest: bool = False) -> list[int]:
@@ -133,7 +141,7 @@ def summary_figure(ds, path, times=None, title: str = "") -> None:
     fig = Figure(figsize=(4.2 * cols, 3.6 * rows))
     grid = fig.add_gridspec(rows, cols)
     plot_shapes(fig.add_subplot(grid[0, : cols // 2 + (cols % 2)]), ds, time_indices(ds, times))
-    plot_history(fig.add_subplot(grid[0, cols // 2 + (cols % 2):]), ds)
+    plot_history(fig.add_subplot(grid[0, cols // 2 + (cols % 2) :]), ds)
     for j, i in enumerate(idx):
         plot_tensions(fig.add_subplot(grid[1, j]), ds, i)
         if has_p:

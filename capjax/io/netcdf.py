@@ -44,7 +44,10 @@ VARIABLES: dict[str, tuple[str, str]] = {
     "max_tension": ("largest principal tension over the membrane", "E_s"),
     "speed": ("largest node speed", "a/t_H"),
     "spectral_tail": ("relative size of the top quarter of the shape spectrum (discretisation error estimate)", "1"),
-    "transmembrane_potential": ("transmembrane potential V_m = V_i - V_e (amplitude |V_m| in an AC periodic state)", "E_0 a"),
+    "transmembrane_potential": (
+        "transmembrane potential V_m = V_i - V_e (amplitude |V_m| in an AC periodic state)",
+        "E_0 a",
+    ),
     "normal_field_in": ("normal electric field inside the membrane (amplitude in an AC periodic state)", "E_0"),
     "normal_field_out": ("normal electric field outside the membrane (amplitude in an AC periodic state)", "E_0"),
     "segment_steps": ("solver steps taken in the segment that ended at this time", "count"),
@@ -76,6 +79,7 @@ def var_attrs(name: str, scales: dict | None = None, time_unit: str = "t_H") -> 
     if time_unit == "t_e":  # a scene with a membrane charge state runs in t_e = eps_e eps0 / sigma_e
         scale = {"t_H": "t_e", "a/t_H": "a/t_e"}.get(scale, scale)
     desc, si_unit, fn = _SCALES[scale]
+    attrs: dict[str, str | float]
     if scale == "percent":
         attrs = {"long_name": long_name, "units": "percent"}
     elif scale in ("count", "s"):
@@ -93,8 +97,11 @@ def var_attrs(name: str, scales: dict | None = None, time_unit: str = "t_H") -> 
 def snapshot_columns(snaps) -> dict[str, np.ndarray]:
     """Every field of a (time-stacked) Snapshot, or any dataclass/eqx.Module of arrays, as numpy
     (fields that are None, e.g. the electric ones of a flow scene, are left out)."""
-    return {f.name: np.asarray(getattr(snaps, f.name)) for f in dataclasses.fields(snaps)
-            if getattr(snaps, f.name) is not None}
+    return {
+        f.name: np.asarray(getattr(snaps, f.name))
+        for f in dataclasses.fields(snaps)
+        if getattr(snaps, f.name) is not None
+    }
 
 
 def state_columns(states, have=()) -> dict[str, np.ndarray]:
@@ -122,8 +129,9 @@ def _json_safe(v):
     return v
 
 
-def from_columns(times, columns: dict[str, np.ndarray], attrs: dict, scales: dict | None = None,
-                 time_unit: str = "t_H") -> xr.Dataset:
+def from_columns(
+    times, columns: dict[str, np.ndarray], attrs: dict, scales: dict | None = None, time_unit: str = "t_H"
+) -> xr.Dataset:
     """Dataset from per-time columns: dims by shape, attributes from `VARIABLES`."""
     t = np.asarray(times, dtype=np.float64)
     n1 = np.asarray(columns["r"]).shape[1] if "r" in columns else None
@@ -141,16 +149,27 @@ def from_columns(times, columns: dict[str, np.ndarray], attrs: dict, scales: dic
         data[name] = (dims, a, var_attrs(name, scales, time_unit))
     coords = {"time": ("time", t, var_attrs("time", scales, time_unit))}
     if n1 is not None:
-        coords["theta"] = ("node", np.pi * np.arange(n1) / (n1 - 1),
-                           {"long_name": "material coordinate theta = pi j / N of the nodes", "units": "rad"})
+        coords["theta"] = (
+            "node",
+            np.pi * np.arange(n1) / (n1 - 1),
+            {"long_name": "material coordinate theta = pi j / N of the nodes", "units": "rad"},
+        )
     ds = xr.Dataset(data, coords=coords)
     ds.attrs.update({k: _json_safe(v) for k, v in attrs.items()})
     ds.encoding["unlimited_dims"] = {"time"}
     return ds
 
 
-def to_dataset(times, snaps, attrs: dict, *, states=None, extra: dict | None = None, scales: dict | None = None,
-               time_unit: str = "t_H") -> xr.Dataset:
+def to_dataset(
+    times,
+    snaps,
+    attrs: dict,
+    *,
+    states=None,
+    extra: dict | None = None,
+    scales: dict | None = None,
+    time_unit: str = "t_H",
+) -> xr.Dataset:
     """Dataset from time-stacked snapshots (every field, generically), optional states and extra columns.
     Non-finite times (padding) are dropped."""
     keep = np.isfinite(np.asarray(times))
@@ -158,36 +177,43 @@ def to_dataset(times, snaps, attrs: dict, *, states=None, extra: dict | None = N
     if states is not None:
         cols.update(state_columns(states, have=cols))
     cols.update(extra or {})
-    return from_columns(np.asarray(times)[keep], {k: np.asarray(v)[keep] for k, v in cols.items()}, attrs, scales,
-                        time_unit)
+    return from_columns(
+        np.asarray(times)[keep], {k: np.asarray(v)[keep] for k, v in cols.items()}, attrs, scales, time_unit
+    )
 
 
 def columns(ds: xr.Dataset) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Inverse of `from_columns`: (times, {name: array}) of every time-dependent variable."""
-    return ds["time"].values, {k: v.values for k, v in ds.data_vars.items() if v.dims[:1] == ("time",)}
+    return ds["time"].values, {str(k): v.values for k, v in ds.data_vars.items() if v.dims[:1] == ("time",)}
 
 
 def read_state(ds: xr.Dataset, state_cls, index: int = -1):
     """The state at time `index` (default: the last), from `name`, `state_<name>` or
     `state_<name>_<field>` (a membrane `ChargeState`) variables; an optional field absent
-    from the file (default None) stays None."""
+    from the file (default None) stays None. Built from device arrays (what the Modules annotate, checked
+    in the tests), returned with host (numpy) leaves like every other host copy of a state."""
+    import jax
+    import jax.numpy as jnp
+
     from ..electrostatics.charging import ChargeState
 
     kw = {}
     for f in dataclasses.fields(state_cls):
         for name in (f.name, f"state_{f.name}"):
             if name in ds:
-                kw[f.name] = np.asarray(ds[name].values[index], dtype=np.float64)
+                kw[f.name] = jnp.asarray(ds[name].values[index], dtype=jnp.float64)
                 break
         else:
             nested = {g.name: f"state_{f.name}_{g.name}" for g in dataclasses.fields(ChargeState)}
             if all(v in ds for v in nested.values()):
-                kw[f.name] = ChargeState(**{k: np.asarray(ds[v].values[index], dtype=np.float64) for k, v in nested.items()})
+                kw[f.name] = ChargeState(
+                    **{k: jnp.asarray(ds[v].values[index], dtype=jnp.float64) for k, v in nested.items()}
+                )
             elif f.default is None:
                 kw[f.name] = None
             else:
                 raise ValueError(f"the result file has no variable {f.name!r} (or state_{f.name}) to resume from")
-    return state_cls(**kw)
+    return jax.tree.map(np.asarray, state_cls(**kw))
 
 
 def write(ds: xr.Dataset, path) -> None:

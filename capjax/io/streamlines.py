@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax.numpy as jnp
 import numpy as np
 
 from ..flow.field import flow_field
@@ -60,12 +61,14 @@ def flow_on_grid(
     rr = np.linspace(0.0, r_max, n_half)
     R, Y = np.meshgrid(rr, yy, indexing="ij")
     pts = np.stack([R.ravel(), Y.ravel()], -1)
-    field = flow_field(model, state, pts, min_distance=min_distance, order=order)
+    field = flow_field(model, state, jnp.asarray(pts), min_distance=min_distance, order=order)
     u = np.asarray(field.velocity).reshape(n_half, n_y, 2)
     p = np.asarray(field.pressure).reshape(n_half, n_y)
     inside = np.asarray(field.inside).reshape(n_half, n_y)
     if subtract_farfield:
-        u_inf = np.asarray(model.farfield.velocity(np.asarray(R.ravel()), np.asarray(Y.ravel()))).reshape(n_half, n_y, 2)
+        u_inf = np.asarray(model.farfield.velocity(np.asarray(R.ravel()), np.asarray(Y.ravel()))).reshape(
+            n_half, n_y, 2
+        )
         u = u - u_inf
 
     def mirror(a, flip_sign=False):
@@ -73,8 +76,8 @@ def flow_on_grid(
         return np.concatenate([-below if flip_sign else below, a], axis=0)
 
     th = np.linspace(0.0, np.pi, 8 * (r_nodes.shape[0] - 1) + 1)
-    mem_r = np.asarray(spectral.evaluate(np.asarray(state.r), ODD, th))
-    mem_y = np.asarray(spectral.evaluate(np.asarray(state.y), EVEN, th))
+    mem_r = np.asarray(spectral.evaluate(jnp.asarray(state.r), ODD, jnp.asarray(th)))
+    mem_y = np.asarray(spectral.evaluate(jnp.asarray(state.y), EVEN, jnp.asarray(th)))
     u_y = mirror(u[..., 1])
     return GridFlow(
         y=yy,

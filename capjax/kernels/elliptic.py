@@ -354,8 +354,7 @@ def _ring_series_coefs(n: int, kmax: int) -> np.ndarray:
         while len(g) < p + kmax + 1:
             q = len(g)
             g.append(g[-1] * Fraction(2 * q - 1, 2 * q))
-        row = [h * sum(comb(k, i) * 2**i * (-1) ** (k - i) * g[p + i] for i in range(k + 1))
-               for k in range(kmax + 1)]
+        row = [h * sum(comb(k, i) * 2**i * (-1) ** (k - i) * g[p + i] for i in range(k + 1)) for k in range(kmax + 1)]
         rows.append([float(a) * _HALF_PI for a in row])
         # tail bound: terms decrease at least geometrically with ratio ~ ms * (1 + O(1/p))
         if p > 10 and max(abs(a) for a in row) * ms**p / (1 - ms) * 2 < _SERIES_TAIL_TOL:
@@ -416,7 +415,7 @@ def _ring_closed(m: Array, n: int, kmax: int) -> Array:
     p = 1.0 - m
     q = 2.0 - m
     i32 = (2.0 * q * E - p * K) / 3.0
-    I = {  # keyed by 2s
+    I = {  # noqa: E741  (I_s of the docstring), keyed by 2s
         -1: K,
         1: E,
         -3: E / p,
@@ -433,7 +432,7 @@ def _ring_closed(m: Array, n: int, kmax: int) -> Array:
     return jnp.stack(cols, axis=-1)
 
 
-def ring_integrals(m: Float[ArrayLike, "..."], n: int, kmax: int) -> Float[Array, "... kmax+1"]:
+def ring_integrals(m: Float[ArrayLike, "..."], n: int, kmax: int) -> Float[Array, "... k"]:
     r"""Axisymmetric ring integrals $J_{n,k}(m)$, $k = 0, \dots, k_{max}$.
 
     $$J_{n,k}(m) = \int_0^{\pi/2} \frac{(2\cos^2\psi - 1)^k}{(1 - m\cos^2\psi)^{n/2}}\, d\psi,

@@ -129,7 +129,11 @@ def build_plan(n: int, rule: QuadratureRule | None = None) -> QuadraturePlan:
         wt[i, :k] = w
         if k < qmax:
             # padding: zero weight at a harmless, non-coincident point
-            far = 0.5 * np.pi - th[i] if abs(0.5 * np.pi - th[i]) > 0.25 else (np.pi - th[i] if th[i] < 0.5 * np.pi else -th[i])
+            far = (
+                0.5 * np.pi - th[i]
+                if abs(0.5 * np.pi - th[i]) > 0.25
+                else (np.pi - th[i] if th[i] < 0.5 * np.pi else -th[i])
+            )
             off[i, k:] = far
     d_odd = spectral.difference_matrix(n, th[:, None], off, ODD)
     d_even = spectral.difference_matrix(n, th[:, None], off, EVEN)

@@ -9,13 +9,16 @@ $T_{ijk}=-6X_iX_jX_k/R^5$ ($\mathbf X=\mathbf x-\mathbf x_0$) around the ring gi
 kernels below (Pozrikidis 1992, *Boundary Integral and Singularity Methods*, §2.4
 and §7.2; BEMLIB `sgf_ax_fs`):
 
-$$M_{xx}=\sigma(I_{10}+\hat x^2I_{30}),\quad M_{x\sigma}=\sigma\hat x(\sigma I_{30}-\sigma_0I_{31}),\quad M_{\sigma x}=\sigma\hat x(\sigma I_{31}-\sigma_0I_{30}),$$
+$$M_{xx}=\sigma(I_{10}+\hat x^2I_{30}),\quad M_{x\sigma}=\sigma\hat x(\sigma I_{30}-\sigma_0I_{31}),\quad
+M_{\sigma x}=\sigma\hat x(\sigma I_{31}-\sigma_0I_{30}),$$
 $$M_{\sigma\sigma}=\sigma\,[I_{11}+(\sigma^2+\sigma_0^2)I_{31}-\sigma\sigma_0(I_{32}+I_{30})].$$
 
 The interfacial velocity of a capsule with viscosity ratio $\lambda$ obeys
 (Rallison & Acrivos 1978; Pozrikidis 1992 eq. 5.3.8), with outward normal,
 
-$$\mathbf u(\mathbf x_0)=\frac{2}{1+\lambda}\mathbf u^\infty-\frac{1}{4\pi(1+\lambda)}\int\mathbf G\cdot\Delta\mathbf f\,dS+\frac{1-\lambda}{4\pi(1+\lambda)}\int\mathbf u\cdot\mathbf T\cdot\mathbf n\,dS,$$
+$$\mathbf u(\mathbf x_0)=\frac{2}{1+\lambda}\mathbf u^\infty
+-\frac{1}{4\pi(1+\lambda)}\int\mathbf G\cdot\Delta\mathbf f\,dS
++\frac{1-\lambda}{4\pi(1+\lambda)}\int\mathbf u\cdot\mathbf T\cdot\mathbf n\,dS,$$
 
 where $\Delta\mathbf f=\mathbf f^{out}-\mathbf f^{in}$ is the jump of the hydrodynamic
 traction $\boldsymbol\sigma\cdot\mathbf n$ (viscosity of the outer fluid = 1).
@@ -30,8 +33,8 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ..geometry.meridian import Geometry
-from .ring import ring_integrals_w
 from .quadrature import QuadraturePlan
+from .ring import ring_integrals_w
 
 _M_MAX = 1.0 - 2.0**-52
 _P_MIN = 1e-300
@@ -40,17 +43,19 @@ _P_MIN = 1e-300
 class RingGeometry(eqx.Module):
     """Source (quadrature point) and target (node) coordinates of every kernel evaluation."""
 
-    sigma: Float[Array, "n1 q"]
-    sigma0: Float[Array, "n1 1"]
-    xhat: Float[Array, "n1 q"]
-    dsigma: Float[Array, "n1 q"]
-    a: Float[Array, "n1 q"]
-    m: Float[Array, "n1 q"]
-    p: Float[Array, "n1 q"]
-    n_sigma: Float[Array, "n1 q"]
-    n_x: Float[Array, "n1 q"]
-    dl: Float[Array, "n1 q"]
-    density: Float[Array, "n1 q 2"] | None = None
+    # on the surface the shapes are (n1, q) targets x sources (sigma0: (n1, 1)); a field point
+    # off the surface (`flow.field`) has the shape of its source points
+    sigma: Float[Array, "*shape"]
+    sigma0: Float[Array, "*shape0"]
+    xhat: Float[Array, "*shape"]
+    dsigma: Float[Array, "*shape"]
+    a: Float[Array, "*shape"]
+    m: Float[Array, "*shape"]
+    p: Float[Array, "*shape"]
+    n_sigma: Float[Array, "*shape"]
+    n_x: Float[Array, "*shape"]
+    dl: Float[Array, "*shape"]
+    density: Float[Array, "*shape 2"] | None = None
 
 
 def ring_geometry(plan: QuadraturePlan, geo: Geometry, density: Float[Array, "n1 2"] | None = None) -> RingGeometry:

@@ -5,7 +5,8 @@ Membrane equilibrium gives $\Delta\mathbf f=\delta E/\delta\mathbf x$ per unit a
 force the membrane exerts on the fluids. For the elastic tensions
 (Pozrikidis 2003, *Modeling and Simulation of Capsules and Biological Cells*, ch. 2)
 
-$$\Delta\mathbf f^{el}=-\nabla_s\cdot\mathbf T=(k_sT_s+k_\phi T_\phi)\,\mathbf n-\Big(\frac{dT_s}{ds}+\frac{r_s}{r}(T_s-T_\phi)\Big)\mathbf t,$$
+$$\Delta\mathbf f^{el}=-\nabla_s\cdot\mathbf T=(k_sT_s+k_\phi T_\phi)\,\mathbf n
+-\Big(\frac{dT_s}{ds}+\frac{r_s}{r}(T_s-T_\phi)\Big)\mathbf t,$$
 
 the negative of the paper's $\tau^{el}$ (its eq. 4; the paper writes
 $\Delta\mathbf f^H=-\Delta\mathbf f^{el}$). For the Helfrich energy
@@ -22,11 +23,11 @@ from __future__ import annotations
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from ..geometry import spectral
 from ..geometry.meridian import Geometry, laplace_beltrami, pole_mask, safe_divide
-from ..geometry.spectral import EVEN, ODD
+from ..geometry.spectral import EVEN
 
 
 class RestShape(eqx.Module):
@@ -59,7 +60,7 @@ def elastic_traction(geo: Geometry, t_s: Array, t_p: Array) -> tuple[Array, Arra
     return f_n, f_t
 
 
-def bending_traction(geo: Geometry, kappa, c0=0.0) -> Array:
+def bending_traction(geo: Geometry, kappa, c0: ArrayLike = 0.0) -> Array:
     r"""Normal component of the Helfrich traction $-\kappa_b[2\Delta_sH+(2H-c_0)(2H^2-2K_G+c_0H)]$."""
     h = geo.mean_curvature
     kg = geo.gaussian_curvature

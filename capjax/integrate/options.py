@@ -1,0 +1,109 @@
+r"""How a solve is carried out: the solver, its tolerances, the stopping events' limits.
+
+One `SolveOptions` is accepted by `simulate`, by the segments of `capjax run`, and by the fits
+and designs of `inverse`, instead of the same dozen keywords passed through every layer
+(diffrax passes `PIDController(rtol=...)` and `SaveAt(...)` the same way). The solver is a
+diffrax solver instance; the names of the TOML/CLI edge (`"tsit5"`, `"kvaerno5"`, `"euler"`)
+become one through `solver_from_name`.
+"""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+
+from .._checks import check_range
+from .events import VOLUME_LIMIT
+
+# the names the scene files and the command line accept, and the solver each stands for
+SOLVERS = {"tsit5": diffrax.Tsit5, "kvaerno5": diffrax.Kvaerno5, "euler": diffrax.Euler}
+# vector-field evaluations per step counted for each solver (its explicit stages; an implicit
+# solver's Newton iterations come on top)
+_STAGES = {diffrax.Tsit5: 6, diffrax.Kvaerno5: 5, diffrax.Euler: 1}
+
+
+def solver_from_name(name: str) -> diffrax.AbstractSolver:
+    """The diffrax solver a scene file or the command line names."""
+    if name not in SOLVERS:
+        raise ValueError(f"solver: must be one of {tuple(SOLVERS)}, got {name!r}")
+    return SOLVERS[name]()
+
+
+def solver_name(solver: diffrax.AbstractSolver) -> str:
+    """The edge name of `solver` (its class name in lower case for a solver without one)."""
+    for name, cls in SOLVERS.items():
+        if type(solver) is cls:
+            return name
+    return type(solver).__name__.lower()
+
+
+def stages(solver: diffrax.AbstractSolver) -> int:
+    """Nominal vector-field evaluations per step: the explicit stages (a Butcher tableau's
+    stages less the first-same-as-last one for a solver not in the table)."""
+    if type(solver) in _STAGES:
+        return _STAGES[type(solver)]
+    tableau = getattr(solver, "tableau", None)
+    return 1 if tableau is None else len(tableau.c)
+
+
+class SolveOptions(eqx.Module):
+    r"""The solver and the limits of one solve.
+
+    **Fields:**
+
+    - `solver`: a diffrax solver (`diffrax.Tsit5()`, explicit adaptive, the default;
+      `diffrax.Kvaerno5()`, implicit, for stiff membranes; `diffrax.Euler()`, the paper's
+      fixed-step scheme, kept as a baseline). A non-adaptive solver steps by `dt0`.
+    - `rtol`, `atol`: the PID step-size controller's tolerances.
+    - `dt0`: the first step (default $10^{-3}t_1$), or the fixed step of a non-adaptive solver.
+    - `max_steps`: the step budget.
+    - `steady_tol`: the steady-state stop, $\max|\dot{\mathbf x}|<$ `steady_tol` (every rate, the
+      membrane charge's included); None drops it (gradients at a fixed time).
+    - `pole_gap`, `spacing_ratio`, `volume_limit`: the failure events' limits (`events`).
+    """
+
+    solver: diffrax.AbstractSolver = diffrax.Tsit5()
+    rtol: float = 1e-6
+    atol: float = 1e-8
+    dt0: float | None = None
+    max_steps: int = 20000
+    steady_tol: float | None = 1e-6
+    pole_gap: float = 0.05
+    spacing_ratio: float = 0.05
+    volume_limit: float = VOLUME_LIMIT
+
+    def __check_init__(self):
+        if not isinstance(self.solver, diffrax.AbstractSolver):
+            raise TypeError(
+                f"solver: must be a diffrax solver (e.g. diffrax.Tsit5()), got {self.solver!r}; "
+                f"names {tuple(SOLVERS)} go through solver_from_name"
+            )
+        check_range("rtol", self.rtol, 1e-14, 1.0)
+        check_range("atol", self.atol, 0.0, 1.0, lo_open=True)
+        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
+            raise ValueError(f"max_steps: must be a positive integer, got {self.max_steps!r}")
+        if self.steady_tol is not None:
+            check_range("steady_tol", self.steady_tol, 0.0, None, lo_open=True)
+        if not self.adaptive and self.dt0 is None:
+            raise ValueError("dt0: the fixed-step Euler baseline needs an explicit time step")
+
+    @property
+    def adaptive(self) -> bool:
+        return isinstance(self.solver, diffrax.AbstractAdaptiveSolver)
+
+    @property
+    def stages(self) -> int:
+        return stages(self.solver)
+
+    @property
+    def solver_name(self) -> str:
+        return solver_name(self.solver)
+
+    def controller(self) -> diffrax.AbstractStepSizeController:
+        """A PID controller for an adaptive solver, constant steps otherwise."""
+        if self.adaptive:
+            return diffrax.PIDController(rtol=self.rtol, atol=self.atol)
+        return diffrax.ConstantStepSize()
+
+
+__all__ = ["SOLVERS", "SolveOptions", "solver_from_name", "solver_name", "stages"]

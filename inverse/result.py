@@ -1,0 +1,115 @@
+"""The result of a fit and its JSON: `FitResult` (estimates, standard errors, physical moduli,
+the fitted shape, the optimiser's record), the message of an optimistix result code and
+`clean_json`, which makes any result JSON-ready (NaN and inf become null, numpy values Python ones)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from . import misfit as _misfit
+
+
+def clean_json(o):
+    """`o` with non-finite floats as None and numpy scalars and arrays as Python numbers and lists."""
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    if isinstance(o, (np.floating, np.integer)):
+        return clean_json(o.item())
+    if isinstance(o, np.ndarray):
+        return clean_json(o.tolist())
+    if isinstance(o, dict):
+        return {k: clean_json(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [clean_json(v) for v in o]
+    return o
+
+
+@dataclasses.dataclass
+class FitResult:
+    """Estimates with standard errors; nondimensional groups and, given mu and e, E_s and G."""
+
+    names: tuple[str, ...]
+    values: dict[str, float]
+    rel_stderr: dict[str, float]  # standard error of log(value) = relative standard error
+    correlation: list[list[float]]  # of the free log-parameters, in the order of `free`
+    free: tuple[str, ...]
+    chi2: float
+    n_points: int
+    reduced_chi2: float
+    rms_distance_um: float
+    success: bool
+    message: str
+    n_steps: int
+    wall_s: float
+    n_nodes: int
+    method: str
+    start: dict[str, float]
+    physical: dict[str, dict[str, float | str]] = dataclasses.field(default_factory=dict)
+    warnings: list[str] = dataclasses.field(default_factory=list)
+    starts_tried: list[dict] = dataclasses.field(default_factory=list)
+    gauss_newton_step_in_se: float = math.nan  # ~0 at a minimum (see GN_STEP_LIMIT)
+    residual_correlation_factor: float = math.nan  # ~1 for independent noise (see residual_correlation_factor)
+    growth_rate: float = math.nan  # 1/t_H, of the fitted steady state (< 0: stable; see steady_growth_rate)
+    shape_r_um: list[float] | None = None  # the fitted steady meridian (nodes, north to south pole), in µm,
+    shape_y_um: list[float] | None = None  # axial coordinate from its volume centroid (the observation's frame)
+
+    def to_dict(self) -> dict:
+        units = {"Ca_f": "1 (mu e a / E_s)", "Ca_e": "1 (eps_e eps0 a E0^2 / E_s)", "C": "1"}
+        params = {
+            k: {"value": v, "rel_stderr": self.rel_stderr.get(k), "units": units.get(k, "1"), "fitted": k in self.free}
+            for k, v in self.values.items()
+        }
+        d = dataclasses.asdict(self)
+        d["parameters"] = params
+        for k in ("values", "rel_stderr"):
+            d.pop(k)
+        d["units"] = {"rms_distance_um": "um", "wall_s": "s", "physical": "see each entry"}
+        return d
+
+    def to_json(self, **kw) -> str:
+        return json.dumps(clean_json(self.to_dict()), indent=kw.pop("indent", 2), **kw)
+
+    def summary(self) -> str:
+        lines = [
+            f"fit of {', '.join(self.free)} ({'converged' if self.success else 'NOT converged'}: {self.message}); "
+            f"chi2/(M-k) = {self.reduced_chi2:.3g} with M = {self.n_points}, rms distance "
+            f"{self.rms_distance_um:.3g} um, {self.n_steps} LM steps, {self.wall_s:.1f} s"
+        ]
+        for k, v in self.values.items():
+            se = self.rel_stderr.get(k)
+            lines.append(f"  {k} = {v:.5g}" + (f" +/- {100 * se:.2g} %" if se is not None else " (fixed)"))
+        for k, q in self.physical.items():
+            lines.append(f"  {k} = {q['value']:.4g} {q['units']} +/- {100 * q['rel_stderr']:.2g} %")
+        lines += [f"  warning: {w}" for w in self.warnings]
+        return "\n".join(lines)
+
+
+def fitted_shape(r, y, obs, ok: bool) -> dict:
+    """The steady meridian at the estimate in µm, centred on its volume centroid like the observation
+    (the `shape_r_um`, `shape_y_um` fields of a `FitResult`; empty where the solve failed)."""
+    if not ok:
+        return {}
+    rc, yc = _misfit.centred(jnp.asarray(r), jnp.asarray(y))
+    return {
+        "shape_r_um": (np.asarray(rc) * obs.radius_um).tolist(),
+        "shape_y_um": (np.asarray(yc) * obs.radius_um).tolist(),
+    }
+
+
+def result_message(result) -> str:
+    """The message of an `optimistix.RESULTS` code ("converged", "max steps reached", ...)."""
+    if result == optx.RESULTS.successful:
+        return "converged"
+    for name in ("max_steps_reached", "nonlinear_max_steps_reached", "nonlinear_divergence"):
+        if hasattr(optx.RESULTS, name) and result == getattr(optx.RESULTS, name):
+            return name.replace("_", " ")
+    return "failed"
+
+
+__all__ = ["FitResult", "clean_json", "fitted_shape", "result_message"]
