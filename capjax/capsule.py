@@ -41,11 +41,21 @@ from .membrane.traction import RestShape
 class State(eqx.Module):
     """Node positions of the meridian (radial `r`, axial `y`) and, in an electric scene
     that integrates charging, the membrane charge (`ChargeState`, or $V_m$ for the
-    simplified law; None otherwise)."""
+    simplified law; None otherwise). NumPy inputs become JAX arrays."""
 
     r: Float[Array, " n1"]
     y: Float[Array, " n1"]
     charge: ChargeState | Float[Array, " n1"] | None = None
+
+    def __init__(
+        self,
+        r: Float[ArrayLike, " n1"],
+        y: Float[ArrayLike, " n1"],
+        charge: ChargeState | Float[ArrayLike, " n1"] | None = None,
+    ):
+        self.r = jnp.asarray(r)
+        self.y = jnp.asarray(y)
+        self.charge = charge if charge is None or isinstance(charge, ChargeState) else jnp.asarray(charge)
 
 
 class Bending(eqx.Module):

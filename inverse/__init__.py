@@ -12,7 +12,8 @@ Time series (the transient after the onset): `series.fit_series(frames, scene, s
 Modules: `problems` (the fit problems), `steady` (the steady state and its implicit derivative),
 `derivative` (the derivative methods as objects), `misfit`, `noise`, `uncertainty`, `result`,
 `driver` (the Levenberg–Marquardt driver), `fit` (the steady fit), `series` (the time-series
-fit), `conditions` and `design` (stiffness design), `observe` and `synthetic` (observations),
+fit), `conditions`, `design` and `design_check` (stiffness design and its check), `observe` and
+`synthetic` (observations),
 `report` (files of `capjax fit`), `cli` (the `capjax fit` and `capjax design` commands).
 See docs/guide/inverse.md (usage) and docs/method/inverse.md (method).
 """
@@ -43,6 +44,8 @@ from .derivative import ReverseTrajectory as ReverseTrajectory
 from .derivative import derivative_from_name as derivative_from_name
 from .derivative import shape_residuals as shape_residuals
 from .derivative import steady_state as steady_state
+from .design_check import ForwardCheck as ForwardCheck
+from .design_check import forward_check as forward_check
 from .fit import small_deformation_start as small_deformation_start
 from .misfit import ObservedPoints as ObservedPoints
 from .misfit import closest_points as closest_points

@@ -255,18 +255,20 @@ def fit(
         "wall_s": time.perf_counter() - t0,
         "cells": records,
     }
+    title = f"{contour_file.name}\nfit of {', '.join(free_names)} ({rest.value}, N = {n})"
+    _write_fit(out, stem, payload, rows, (lambda: cells) if figure else None, title)
+    raise typer.Exit(EXIT_OK if ok_all else EXIT_NUMERICAL)
+
+
+def _write_fit(out: Path, stem: str, payload: dict, rows: list, cells, title: str):
+    """Write `STEM_fit.json`, `STEM_fit.csv` and, given `cells()` (the figure's cells), `STEM_fit.png`."""
+    from . import report
+
     paths = [report.write_json(out / f"{stem}_fit.json", payload), report.write_csv(out / f"{stem}_fit.csv", rows)]
-    if figure:
-        paths.append(
-            report.fit_figure(
-                out / f"{stem}_fit.png",
-                cells,
-                title=f"{contour_file.name}\nfit of {', '.join(free_names)} ({rest.value}, N = {n})",
-            )
-        )
+    if cells is not None:
+        paths.append(report.fit_figure(out / f"{stem}_fit.png", cells(), title=title))
     for p in paths:
         typer.echo(f"wrote {p}")
-    raise typer.Exit(EXIT_OK if ok_all else EXIT_NUMERICAL)
 
 
 def _fit_transient(
@@ -325,18 +327,9 @@ def _fit_transient(
         "fitted_D": [None if sh is None else sh.deformation for sh in shapes],
     }
     stem = contour_file.stem
-    paths = [report.write_json(out / f"{stem}_fit.json", payload), report.write_csv(out / f"{stem}_fit.csv", rows)]
-    if figure:
-        cells = list(zip(contours, observations, [res] * len(frames), shapes))
-        paths.append(
-            report.fit_figure(
-                out / f"{stem}_fit.png",
-                cells,
-                title=f"{contour_file.name}\ntransient fit of {', '.join(free_names)} (N = {scene.n})",
-            )
-        )
-    for p in paths:
-        typer.echo(f"wrote {p}")
+    title = f"{contour_file.name}\ntransient fit of {', '.join(free_names)} (N = {scene.n})"
+    cells = (lambda: list(zip(contours, observations, [res] * len(frames), shapes))) if figure else None
+    _write_fit(out, stem, payload, rows, cells, title)
     raise typer.Exit(EXIT_OK if res.success else EXIT_NUMERICAL)
 
 

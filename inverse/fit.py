@@ -156,11 +156,7 @@ def fit(
     wall = time.perf_counter() - t0
     values = {k: float(theta[i]) for i, k in enumerate(names)}
     unc = Uncertainty.at_estimate(
-        best.chi2,
-        best.rho,
-        best.jac,
-        ok,
-        best.result,
+        best,
         free,
         names,
         obs.sigma_edge_um,
@@ -168,7 +164,6 @@ def fit(
         correlated_noise,
         restarts,
     )
-    m = int(best.rho.size)
     if growth > UNSTABLE_RATE:
         unc.warnings.append(
             f"the fitted steady state is unstable (growth rate {growth:.3g}/t_H > {UNSTABLE_RATE:g}): "
@@ -178,24 +173,21 @@ def fit(
     for w in unc.warnings:
         warnings.warn(w, stacklevel=2)
     phys = unc.physical(values, names, obs.radius_um, viscosity, strain_rate) if ok else {}
-    rms = float(np.sqrt(best.chi2 / m) * obs.sigma * obs.radius_um) if ok else math.nan
-    return FitResult(
+    return FitResult.from_best(
+        best,
+        unc,
+        sigma_um=obs.sigma * obs.radius_um,
+        ok=ok,
+        shape=fitted_shape(st_fit.r, st_fit.y, obs, ok),
         names=tuple(names),
         values=values,
         free=free,
-        chi2=best.chi2,
-        n_points=m,
-        rms_distance_um=rms,
-        n_steps=int(best.n_steps),
         wall_s=wall,
         n_nodes=scene.n,
         method=method.name,
-        start={k: float(v) for k, v in best.start.items()},
         physical=phys,
         starts_tried=tried,
         growth_rate=growth,
-        **unc.result_fields(),
-        **fitted_shape(st_fit.r, st_fit.y, obs, ok),
     )
 
 

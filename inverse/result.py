@@ -59,6 +59,23 @@ class FitResult:
     shape_r_um: list[float] | None = None  # the fitted steady meridian (nodes, north to south pole), in µm,
     shape_y_um: list[float] | None = None  # axial coordinate from its volume centroid (the observation's frame)
 
+    @classmethod
+    def from_best(cls, best, unc, *, sigma_um: float, ok: bool, shape: dict, **fields) -> "FitResult":
+        """The result of the kept start `best` (a `driver.StartOutcome`) with its `Uncertainty` `unc`:
+        the misfit's size and rms distance (`sigma_um`: the edge noise in µm), the start, the
+        uncertainty's fields and the fitted shape (`fitted_shape`); `fields` gives the rest."""
+        m = int(best.rho.size)
+        return cls(
+            chi2=best.chi2,
+            n_points=m,
+            rms_distance_um=float(np.sqrt(best.chi2 / m) * sigma_um) if ok else math.nan,
+            n_steps=int(best.n_steps),
+            start={k: float(v) for k, v in best.start.items()},
+            **fields,
+            **unc.result_fields(),
+            **shape,
+        )
+
     def to_dict(self) -> dict:
         units = {"Ca_f": "1 (mu e a / E_s)", "Ca_e": "1 (eps_e eps0 a E0^2 / E_s)", "C": "1"}
         params = {

@@ -25,7 +25,6 @@ runs on its own clock, which the rescaling would distort.
 from __future__ import annotations
 
 import functools
-import math
 import time
 import warnings
 from collections.abc import Sequence
@@ -186,11 +185,7 @@ def fit_series(
     theta = best.theta(idx)
     values = {k: float(theta[i]) for i, k in enumerate(names)}
     unc = Uncertainty.at_estimate(
-        best.chi2,
-        best.rho,
-        best.jac,
-        ok,
-        best.result,
+        best,
         free,
         names,
         obs[-1].sigma_edge_um,
@@ -204,23 +199,18 @@ def fit_series(
     # a: the frames' mean equivalent radius (each frame is scaled by its own)
     a_um = float(np.mean([o.radius_um for o in obs]))
     phys = unc.physical(values, names, a_um, viscosity, forcing_rate) if ok else {}
-    m = int(best.rho.size)
-    sig_um = float(np.mean([o.sigma * o.radius_um for o in obs]))
-    rms = float(np.sqrt(best.chi2 / m) * sig_um) if ok else math.nan
-    return FitResult(
+    return FitResult.from_best(
+        best,
+        unc,
+        sigma_um=float(np.mean([o.sigma * o.radius_um for o in obs])),
+        ok=ok,
+        shape=fitted_shape(r_last, y_last, obs[-1], ok),
         names=tuple(names),
         values=values,
         free=free,
-        chi2=best.chi2,
-        n_points=m,
-        rms_distance_um=rms,
-        n_steps=int(best.n_steps),
         wall_s=wall,
         n_nodes=scene.n,
         method="forward (transient)",
-        start={k: float(v) for k, v in best.start.items()},
         physical=phys,
         starts_tried=[o.record() for o in outcomes],
-        **unc.result_fields(),
-        **fitted_shape(r_last, y_last, obs[-1], ok),
     )

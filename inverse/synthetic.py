@@ -39,7 +39,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter
 
 from capjax.geometry import spectral
-from capjax.units import parse_length
+from capjax.lengths import parse_length
 
 if TYPE_CHECKING:  # inverse.observe re-exports synthetic_contour: import it at run time only where used
     from .observe import Contour

@@ -40,11 +40,7 @@ class Uncertainty:
     @classmethod
     def at_estimate(
         cls,
-        chi2,
-        rho,
-        jac,
-        ok,
-        result,
+        best,
         free,
         names,
         sigma_edge_um,
@@ -53,9 +49,11 @@ class Uncertainty:
         restarts,
         what="steady state",
     ) -> "Uncertainty":
-        """Covariance, standard errors, correlation, convergence checks and warnings at an LM
-        estimate with residuals `rho` and Jacobian `jac` (`ok`: the forward solve succeeded;
-        `result`: LM's result code; `what`: the name of the forward solve in the warnings)."""
+        """Covariance, standard errors, correlation, convergence checks and warnings at the LM
+        estimate `best` (a `driver.StartOutcome`: its residuals `rho`, Jacobian `jac`, `chi2`, `ok`
+        the forward solve succeeded, `result` LM's result code; `what`: the name of the forward
+        solve in the warnings)."""
+        chi2, rho, jac, ok, result = best.chi2, best.rho, best.jac, best.ok, best.result
         m, k = int(rho.size), len(free)
         red = chi2 / max(m - k, 1)
         jac = np.asarray(jac)

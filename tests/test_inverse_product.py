@@ -20,7 +20,7 @@ from typer.testing import CliRunner
 import inverse
 from capjax import cli
 from capjax.geometry import shapes
-from inverse import conditions, report
+from inverse import conditions, design_check, report
 from inverse import design as D
 from inverse import observe as O
 
@@ -66,7 +66,7 @@ def no_compile(monkeypatch):
         raise AssertionError("compiled before the input was validated")
 
     monkeypatch.setattr(D, "_design_runner", refuse)
-    monkeypatch.setattr(D, "_forward", refuse)
+    monkeypatch.setattr(design_check, "_forward", refuse)
 
 
 @pytest.mark.parametrize(

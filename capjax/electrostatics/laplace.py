@@ -65,11 +65,11 @@ from ..kernels.stokes import RingGeometry, ring_geometry
 _FOUR_PI = 4.0 * np.pi
 
 
-def _L(g: RingGeometry, n: int, kmax: int) -> Float[Array, "n1 q k"]:
+def _L(g: RingGeometry, n: int, kmax: int) -> Float[Array, "*shape k"]:
     return ring_integrals_w(g.m, g.p, g.a, n, kmax)
 
 
-def single_layer_kernel(g: RingGeometry, l1=None) -> Float[Array, "n1 q"]:
+def single_layer_kernel(g: RingGeometry, l1=None) -> Float[Array, "*shape"]:
     r"""$k_S=\sigma L_{1,0}/4\pi$: the ring-integrated $G^E$ per unit meridian length.
 
     (`l1`, `l3`: precomputed $L_{1,k}$, $L_{3,k}$, $k\le1$, shared between the kernels.)"""
@@ -77,7 +77,7 @@ def single_layer_kernel(g: RingGeometry, l1=None) -> Float[Array, "n1 q"]:
     return g.sigma * l1[..., 0] / _FOUR_PI
 
 
-def double_layer_kernel(g: RingGeometry, l3=None) -> Float[Array, "n1 q"]:
+def double_layer_kernel(g: RingGeometry, l3=None) -> Float[Array, "*shape"]:
     r"""$k_K=-\sigma(\nu L_{3,0}+\beta L_{3,1})/4\pi$: ring-integrated $\mathbf n\cdot\nabla_{\mathbf x}G^E$
     (source normal)."""
     l3 = _L(g, 3, 1) if l3 is None else l3
@@ -86,7 +86,7 @@ def double_layer_kernel(g: RingGeometry, l3=None) -> Float[Array, "n1 q"]:
     return -g.sigma * (nu * l3[..., 0] + be * l3[..., 1]) / _FOUR_PI
 
 
-def adjoint_double_layer_kernel(g: RingGeometry, geo: Geometry, l3=None) -> Float[Array, "n1 q"]:
+def adjoint_double_layer_kernel(g: RingGeometry, geo: Geometry, l3=None) -> Float[Array, "*shape"]:
     r"""$k_{K'}=\sigma(\nu_0L_{3,0}-\sigma n_{0\sigma}L_{3,1})/4\pi$: ring-integrated
     $\mathbf n_0\cdot\nabla_{\mathbf x_0}G^E$ (target normal)."""
     l3 = _L(g, 3, 1) if l3 is None else l3
@@ -96,7 +96,7 @@ def adjoint_double_layer_kernel(g: RingGeometry, geo: Geometry, l3=None) -> Floa
     return g.sigma * (nu0 * l3[..., 0] - g.sigma * n0_r * l3[..., 1]) / _FOUR_PI
 
 
-def azimuthal_single_layer_kernel(g: RingGeometry, l1=None) -> Float[Array, "n1 q"]:
+def azimuthal_single_layer_kernel(g: RingGeometry, l1=None) -> Float[Array, "*shape"]:
     r"""$\sigma(L_{1,0}-L_{1,1})/4\pi=\frac{\sigma}{4\pi}\int_0^{2\pi}\cos\phi\,R^{-1}d\phi$: the $\mathbf e_\phi$
     component of the single layer of an azimuthal vector density (vanishes on the axis)."""
     l1 = _L(g, 1, 1) if l1 is None else l1

@@ -172,9 +172,9 @@ def membrane_fields_from_operators(ops: LaplaceOperators, vm: Float[Array, " n1"
 
 
 def membrane_fields(
-    r: Float[Array, " n1"],
-    y: Float[Array, " n1"],
-    vm: Float[Array, " n1"],
+    r: Float[ArrayLike, " n1"],
+    y: Float[ArrayLike, " n1"],
+    vm: Float[ArrayLike, " n1"],
     sigma_r,
     e0=1.0,
     plan: QuadraturePlan | None = None,

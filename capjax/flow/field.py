@@ -46,7 +46,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float
+from jaxtyping import Array, ArrayLike, Bool, Float
 
 from ..geometry import spectral
 from ..geometry.meridian import Geometry
@@ -197,9 +197,9 @@ def winding_inside(src: MeridianSources, r: Float[Array, " P"], y: Float[Array, 
 
 def flow_field_from_densities(
     geo: Geometry,
-    traction_jump: Float[Array, "n1 2"],
-    velocity: Float[Array, "n1 2"],
-    points: Float[Array, "P 2"],
+    traction_jump: Float[ArrayLike, "n1 2"],
+    velocity: Float[ArrayLike, "n1 2"],
+    points: Float[ArrayLike, "P 2"],
     viscosity_ratio: float | Float[Array, ""] | None = 1.0,
     farfield: AbstractFarField | None = None,
     *,

@@ -21,7 +21,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from . import spectral
 from .spectral import EVEN, ODD
@@ -73,8 +73,9 @@ class Geometry(eqx.Module):
         return self.r.shape[-1] - 1
 
 
-def geometry(r: Float[Array, " n1"], y: Float[Array, " n1"]) -> Geometry:
+def geometry(r: Float[ArrayLike, " n1"], y: Float[ArrayLike, " n1"]) -> Geometry:
     """All first- and second-order geometry of the meridian `(r, y)`."""
+    r, y = jnp.asarray(r), jnp.asarray(y)
     n = r.shape[-1] - 1
     pole = jnp.asarray(pole_mask(n))
     r_t = spectral.derivative(r, ODD)

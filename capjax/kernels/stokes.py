@@ -30,7 +30,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from ..geometry.meridian import Geometry
 from .quadrature import QuadraturePlan
@@ -96,11 +96,11 @@ def ring_geometry(plan: QuadraturePlan, geo: Geometry, density: Float[Array, "n1
     )
 
 
-def _L(g: RingGeometry, n: int, kmax: int) -> Float[Array, "n1 q k"]:
+def _L(g: RingGeometry, n: int, kmax: int) -> Float[Array, "*shape k"]:
     return ring_integrals_w(g.m, g.p, g.a, n, kmax)
 
 
-def single_layer_kernel(g: RingGeometry) -> Float[Array, "n1 q 2 2"]:
+def single_layer_kernel(g: RingGeometry) -> Float[Array, "*shape 2 2"]:
     r"""$M_{\alpha\beta}$ (ordered r, y) at every (target, quadrature point), written with
     $w=1-\cos\phi$ and $L_{n,k}$ (`ring.ring_integrals_w`) so that no term cancels:
 
@@ -119,7 +119,7 @@ def single_layer_kernel(g: RingGeometry) -> Float[Array, "n1 q 2 2"]:
     return jnp.stack([jnp.stack([m_ss, m_sx], -1), jnp.stack([m_xs, m_xx], -1)], -2)
 
 
-def double_layer_kernel(g: RingGeometry) -> Float[Array, "n1 q 2 2"]:
+def double_layer_kernel(g: RingGeometry) -> Float[Array, "*shape 2 2"]:
     r"""$Q_{\alpha\beta}=\sigma\int_0^{2\pi}T_{\alpha jk}e^{\beta}_j n_k\,d\phi$ (ordered r, y), so that
     $\int\mathbf u\cdot\mathbf T\cdot\mathbf n\,dS=\int Q_{\alpha\beta}u_\beta\,dl$.
 
@@ -173,9 +173,9 @@ def double_layer_matrix(plan: QuadraturePlan, g: RingGeometry) -> Float[Array, "
 
 
 def single_layer_velocity(
-    r: Float[Array, " n1"],
-    y: Float[Array, " n1"],
-    f: Float[Array, "n1 2"],
+    r: Float[ArrayLike, " n1"],
+    y: Float[ArrayLike, " n1"],
+    f: Float[ArrayLike, "n1 2"],
     viscosity: float = 1.0,
     plan: QuadraturePlan | None = None,
 ) -> Float[Array, "n1 2"]:

@@ -118,13 +118,10 @@ def sphere_maxwell_stress(fields: SphereMembraneFields, eps_r, averaged: bool = 
         def prod(u, v):
             return u * v
 
-    tau_n = 0.5 * (
-        prod(f.normal_field_out, f.normal_field_out)
-        - prod(f.tangential_field_out, f.tangential_field_out)
-        - eps_r * (prod(f.normal_field_in, f.normal_field_in) - prod(f.tangential_field_in, f.tangential_field_in))
-    )
-    tau_t = prod(f.normal_field_out, f.tangential_field_out) - eps_r * prod(f.normal_field_in, f.tangential_field_in)
-    return tau_n, tau_t
+    en_e, et_e, en_i, et_i = f.normal_field_out, f.tangential_field_out, f.normal_field_in, f.tangential_field_in
+    outer = prod(en_e, en_e) - prod(et_e, et_e)
+    inner = prod(en_i, en_i) - prod(et_i, et_i)
+    return 0.5 * (outer - eps_r * inner), prod(en_e, et_e) - eps_r * prod(en_i, et_i)
 
 
 def schwan_steady_amplitude(sigma_r, conductance=0.0, a=1.0, e0=1.0):

@@ -14,7 +14,7 @@ import re
 
 import numpy as np
 
-from capjax.units import length_factor, parse_length
+from capjax.lengths import length_factor, parse_length
 
 from .contour import Contour, validate_closed_contour
 

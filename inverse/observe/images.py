@@ -6,7 +6,7 @@ classes, their medians). The iso-line is found by marching squares with linear i
 between pixel centres (`skimage.measure.find_contours`); the largest closed object is kept,
 objects cut by the image border are refused. `read_image` loads `.npy`, `.npz` or image files;
 `observation_from_image` goes on to the meridian. Pixel (row i, column j) has its centre at
-(x, y) = (j, i) * pixel size; pixel sizes are read by `capjax.units.parse_length`.
+(x, y) = (j, i) * pixel size; pixel sizes are read by `capjax.lengths.parse_length`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import warnings
 
 import numpy as np
 
-from capjax.units import parse_length
+from capjax.lengths import parse_length
 
 from .contour import Contour, signed_area
 from .files import contour_from_arrays

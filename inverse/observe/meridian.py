@@ -18,7 +18,7 @@ import warnings
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from capjax.units import parse_length
+from capjax.lengths import parse_length
 
 from .contour import MIN_POINTS, Contour, polygon_moments
 from .files import read_contour
