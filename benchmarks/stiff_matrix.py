@@ -38,20 +38,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from capjax.geometry import meridian, spectral
-from capjax.integrate import SolveOptions, simulate, solver_from_name
+from capjax.integrate import EVENTS, SolveOptions, Status, simulate, solver_from_name
 from capjax.scene import Scene
 
 ROOT = Path(__file__).resolve().parents[1]
 
-ALLOWED = (
-    "steady_state",
-    "poles_merging",
-    "mesh_tangled",
-    "nonfinite_state",
-    "resolution_lost",
-    "volume_lost",
-    "max_steps",
-)
+# the stopping events and the step budget: every named way a run may end
+ALLOWED = (*EVENTS, Status.max_steps)
 FINDINGS = """
 1. **No case returned NaN**, and every stiff case ended well: at C = 50 and 100 Tsit5 runs into its step
    budget (`max_steps`: stability-bound, the state kept is finite, resolved and within 1e-4 of the steady

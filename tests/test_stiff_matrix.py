@@ -13,20 +13,13 @@ import capjax
 from capjax.electrostatics.applied import ElectricField
 from capjax.electrostatics.charging import MembraneElectrics
 from capjax.geometry import meridian, spectral
-from capjax.integrate import SolveOptions, simulate
+from capjax.integrate import EVENTS, SolveOptions, Status, simulate
 from capjax.scene import Scene
 
 ROOT = Path(__file__).resolve().parents[1]
 
-NAMED = (
-    "steady_state",
-    "poles_merging",
-    "mesh_tangled",
-    "nonfinite_state",
-    "resolution_lost",
-    "volume_lost",
-    "max_steps",
-)
+# the stopping events and the step budget: every named way a run may end
+NAMED = (*EVENTS, Status.max_steps)
 
 
 def _finite_outputs(model, traj):
