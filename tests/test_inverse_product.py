@@ -28,6 +28,8 @@ EXAMPLES = Path(__file__).parent.parent / "examples"
 CONTOUR = EXAMPLES / "observed_contour_sphere_Ca0.02_C1.csv"
 PIXELS = EXAMPLES / "observed_contour_sphere_pixels.csv"
 TRANSIENT = EXAMPLES / "observed_transient_sphere_Ca0.02_C1.csv"
+# the example files' noise and forcing (water, 100/s) and the fits' resolution
+FIT_ARGS = ("--sigma-edge", 0.02, "--viscosity", 1e-3, "--strain-rate", 100, "--n", 12)
 runner = CliRunner()
 
 # forward check accuracy: it stops at max |dx/dt| < steady_tol = 1e-5 (a/t_H); the slowest
@@ -311,9 +313,7 @@ def test_fit_report_csv_json_and_figure_content(tmp_path):
 @pytest.mark.slow
 def test_cli_fit_of_the_example_contour_and_of_a_two_frame_pixel_file(tmp_path):
     # the documented command (docs/guide/cli.md), at N = 12 instead of 16
-    res = _invoke(
-        "fit", CONTOUR, "--sigma-edge", 0.02, "--viscosity", 1e-3, "--strain-rate", 100, "--n", 12, "--out", tmp_path
-    )
+    res = _invoke("fit", CONTOUR, *FIT_ARGS, "--out", tmp_path)
     assert res.exit_code == 0, res.output
     stem = CONTOUR.stem
     d = json.loads((tmp_path / f"{stem}_fit.json").read_text())
@@ -330,14 +330,7 @@ def test_cli_fit_of_the_example_contour_and_of_a_two_frame_pixel_file(tmp_path):
     res = _invoke(
         "fit",
         PIXELS,
-        "--sigma-edge",
-        0.02,
-        "--viscosity",
-        1e-3,
-        "--strain-rate",
-        100,
-        "--n",
-        12,
+        *FIT_ARGS,
         "--out",
         tmp_path,
         "--no-figure",
@@ -360,14 +353,7 @@ def test_cli_transient_fit_of_the_example_frames(tmp_path):
         "--transient",
         "--free",
         "Ca_f,C",
-        "--sigma-edge",
-        0.02,
-        "--viscosity",
-        1e-3,
-        "--strain-rate",
-        100,
-        "--n",
-        12,
+        *FIT_ARGS,
         "--out",
         tmp_path,
     )
