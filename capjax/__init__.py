@@ -17,6 +17,8 @@ _jax.config.update("jax_enable_x64", True)
 
 __version__ = "0.1.0"
 
+from .cache import clear_compilation_cache as clear_compilation_cache  # noqa: E402
+from .cache import enable_compilation_cache as enable_compilation_cache  # noqa: E402
 from .capsule import Bending as Bending  # noqa: E402
 from .capsule import CapsuleModel as CapsuleModel  # noqa: E402
 from .capsule import State as State  # noqa: E402

@@ -21,9 +21,10 @@ from __future__ import annotations
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from ._checks import check_range
+from ._checks import N_MAX, N_MIN, check_range, check_type, is_concrete, real_array
 from .electrostatics.applied import ElectricField
 from .electrostatics.charging import ChargeState
 from .electrostatics.potential import MembraneFields
@@ -41,20 +42,23 @@ from .membrane.traction import RestShape
 class State(eqx.Module):
     """Node positions of the meridian (radial `r`, axial `y`) and, in an electric scene
     that integrates charging, the membrane charge (`ChargeState`, or $V_m$ for the
-    simplified law; None otherwise). NumPy inputs become JAX arrays."""
+    simplified law; None otherwise), or a batch of them (a trajectory's snapshots). NumPy inputs
+    become JAX arrays."""
 
-    r: Float[Array, " n1"]
-    y: Float[Array, " n1"]
-    charge: ChargeState | Float[Array, " n1"] | None = None
+    r: Float[Array, "*batch n1"]
+    y: Float[Array, "*batch n1"]
+    charge: ChargeState | Float[Array, "*batch n1"] | None = None
 
     def __init__(
         self,
-        r: Float[ArrayLike, " n1"],
-        y: Float[ArrayLike, " n1"],
-        charge: ChargeState | Float[ArrayLike, " n1"] | None = None,
+        r: Float[ArrayLike, "*batch n1"],
+        y: Float[ArrayLike, "*batch n1"],
+        charge: ChargeState | Float[ArrayLike, "*batch n1"] | None = None,
     ):
         self.r = jnp.asarray(r)
         self.y = jnp.asarray(y)
+        if self.r.shape != self.y.shape:
+            raise ValueError(f"State: r and y must have one shape, got {self.r.shape} and {self.y.shape}")
         self.charge = charge if charge is None or isinstance(charge, ChargeState) else jnp.asarray(charge)
 
 
@@ -110,9 +114,20 @@ class CapsuleModel(eqx.Module):
         electric: ElectricField | None = None,
         conserve_volume: bool = False,
     ) -> "CapsuleModel":
-        """The model of a capsule at rest in the shape (`rest_r`, `rest_y`). A plain
-        `viscosity_ratio` of 1 (or None) is stored as None: matched viscosities, decided here from
-        the number given, never from a traced value (a JAX array keeps the general form)."""
+        """The model of a capsule at rest in the shape (`rest_r`, `rest_y`; `check_rest_shape`). A
+        plain `viscosity_ratio` of 1 (or None) is stored as None: matched viscosities, decided here
+        from the number given, never from a traced value (a JAX array keeps the general form).
+        Every argument is checked before anything is built."""
+        rest_r, rest_y = check_rest_shape(rest_r, rest_y)
+        check_type("law", law, AbstractMembraneLaw, "a membrane law, Skalak, NeoHookean or ConstantTension")
+        check_type(
+            "farfield", farfield, (AbstractFarField, type(None)), "a far field, Extensional(Ca_f) or Quiescent()"
+        )
+        check_type("bending", bending, (Bending, type(None)), "Bending(kappa_b, c0) or None")
+        check_type("electric", electric, (ElectricField, type(None)), "an ElectricField or None")
+        check_type("quadrature", quadrature, (QuadratureRule, type(None)), "a QuadratureRule or None")
+        check_type("filter_velocity", filter_velocity, bool, "True or False")
+        check_type("conserve_volume", conserve_volume, bool, "True or False")
         viscosity_ratio = resolve_viscosity_ratio(viscosity_ratio)
         check_kinematic_factor(kinematic_factor)
         rest_r = jnp.asarray(rest_r, dtype=jnp.float64)
@@ -176,6 +191,35 @@ class CapsuleModel(eqx.Module):
         u = self.kinematic_factor * self.velocity(state, tr)
         u_y = u[:, 1] - centroid_velocity(tr.geo, u)
         return State(r=u[:, 0].at[0].set(0.0).at[-1].set(0.0), y=u_y, charge=tr.charge_rate)
+
+
+def check_rest_shape(rest_r, rest_y):
+    """The rest meridian as float64 arrays, after checking that it is one: `n + 1` finite nodes
+    (n even, `N_MIN` <= n <= `N_MAX`) from the north pole (largest y) to the south pole, on the axis at the poles
+    and only there. Traced values get the shape checks only."""
+    r, y = real_array("rest_r", rest_r), real_array("rest_y", rest_y)
+    n = r.shape[0] - 1 if r.ndim == 1 else -1
+    if r.ndim != 1 or n < N_MIN or n > N_MAX or n % 2:
+        raise ValueError(
+            f"rest_r: must be a 1-D array of n + 1 values with n even and {N_MIN} <= n <= {N_MAX}, got shape {r.shape}"
+        )
+    if y.shape != r.shape:
+        raise ValueError(f"rest_y: must have the shape of rest_r, {r.shape}, got {y.shape}")
+    if is_concrete(r) and is_concrete(y):
+        tol = 1e-6 * max(np.ptp(y), np.max(np.abs(r)))
+        if abs(r[0]) > tol or abs(r[-1]) > tol:
+            raise ValueError(
+                f"rest_r: the poles must lie on the axis (rest_r[0] = rest_r[-1] = 0), got {r[0]:g} and {r[-1]:g}"
+            )
+        if np.any(r[1:-1] <= 0):
+            j = 1 + int(np.argmax(r[1:-1] <= 0))
+            raise ValueError(f"rest_r: must be > 0 between the poles (one side of the axis), got {r[j]:g} at node {j}")
+        if not y[0] > y[-1]:
+            raise ValueError(
+                f"rest_y: the nodes run from the north pole (largest y) to the south pole, got rest_y[0] = {y[0]:g} "
+                f"and rest_y[-1] = {y[-1]:g}"
+            )
+    return r, y
 
 
 def check_kinematic_factor(kinematic_factor):

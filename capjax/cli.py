@@ -6,14 +6,17 @@ import them: each entry point is a `register(app)` function, called when this mo
 Exit codes: 0 the run reached a steady state or its end time (fit/design: converged);
 2 bad input (scene, options, files); 3 a numerical failure (the partial result is kept
 and written; fit/design: not converged, results written); 130 interrupted (the result
-so far is written; `--resume`).
+so far is written; `--resume`). `main` turns an unexpected exception of any command into one
+line and exit 1 (an `OSError`, e.g. a full disk, into exit 2 naming the path); `capjax --debug`
+(or CAPJAX_DEBUG=1) lets its traceback through.
 """
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
-from typing import NoReturn, Optional
+from typing import Any, NoReturn, Optional
 
 import typer
 
@@ -30,6 +33,33 @@ app = typer.Typer(
     rich_markup_mode=None,
     context_settings={"help_option_names": ["-h", "--help"]},
 )
+
+
+_debug = False  # set by `capjax --debug`: `main` lets an unexpected exception's traceback through
+_cache_dir: str | None = None  # `capjax --cache-dir DIR` (None: CAPJAX_CACHE_DIR or the default)
+
+
+@app.callback()
+def _options(
+    debug: bool = typer.Option(
+        False, "--debug", envvar="CAPJAX_DEBUG", help="show the traceback of an unexpected error"
+    ),
+    cache_dir: Optional[str] = typer.Option(
+        None,
+        "--cache-dir",
+        metavar="DIR",
+        help="folder of the persistent compilation cache ('off' disables it; env CAPJAX_CACHE_DIR)",
+        show_default="the user's cache folder, see `capjax cache info`",
+    ),
+):
+    global _debug, _cache_dir
+    _debug, _cache_dir = debug, cache_dir
+    from .cache import enable_compilation_cache
+
+    try:
+        enable_compilation_cache(cache_dir)
+    except ValueError as e:  # an unusable cache folder costs compile time, never the run
+        typer.echo(f"capjax: warning: {e}; compiling without it", err=True)
 
 
 def fail(message: str, code: int = EXIT_BAD_INPUT) -> NoReturn:
@@ -50,6 +80,15 @@ def _load_scene(path: Path, n: int | None = None):
     return scene
 
 
+def _stamp(path: Path):
+    """What tells whether a file was replaced (an atomic write makes a new inode), or None if absent."""
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return st.st_ino, st.st_mtime_ns
+
+
 @app.command()
 def run(
     scene_file: Path = typer.Argument(..., metavar="SCENE", help="scene file (TOML); see docs/guide/scenes.md"),
@@ -63,26 +102,41 @@ def run(
     ),
     figure: bool = typer.Option(True, "--figure/--no-figure", help="write the shape figure OUT/NAME.png"),
     resume: bool = typer.Option(False, "--resume", help="continue the run stored in OUT/NAME.nc from its last state"),
+    overwrite: bool = typer.Option(
+        False, "--overwrite", help="replace an existing OUT/NAME.nc (kept until the new run's first segment)"
+    ),
 ):
     """Integrate a scene, writing the NetCDF result as the run goes.
 
     The result file (xarray.open_dataset) is rewritten atomically after segments of the run,
     so an interrupted or failed run keeps everything computed; `--resume` carries it on.
+    An existing result is refused unless `--resume` or `--overwrite` is given.
     It holds every snapshot (shape, tensions, D, area change, error estimate, ...) and, as
     attributes, the resolved scene (JSON), status, diagnosis and solver statistics.
     """
+    if resume and overwrite:
+        fail("--resume continues OUT/NAME.nc and --overwrite replaces it: give one of them")
     scene = _load_scene(scene_file, n)
-    from .run import run_scene
+    from .run import output_path, run_scene
 
+    nc, png = output_path(scene, out), out / f"{scene.name}.png"
+    existing = [p for p in (nc, png if figure else None) if p is not None and p.exists()]
+    for p in existing:
+        if not p.is_file():
+            fail(f"{p} is not a file, and the output is written there")
+        if not (resume or overwrite):
+            fail(f"{p} exists: continue it with --resume or replace it with --overwrite")
+    before = _stamp(nc)
     show = sys.stderr.isatty() if progress is None else progress
     try:
         res = run_scene(scene, out, progress=show, resume=resume)
-    except ValueError as e:  # raised before anything compiles: scene, resume checks
+    except ValueError as e:  # raised before anything compiles: scene, output folder, resume checks
         fail(str(e))
     except KeyboardInterrupt:
-        typer.echo(
-            f"interrupted; the result so far is in {out / (scene.name + '.nc')} (continue with --resume)", err=True
-        )
+        if before is not None and _stamp(nc) == before:
+            typer.echo(f"interrupted before the first segment; {nc} is as it was", err=True)
+        else:
+            typer.echo(f"interrupted; the result so far is in {nc} (continue with --resume)", err=True)
         raise typer.Exit(EXIT_INTERRUPTED) from None
     ds = res.dataset
     typer.echo(f"status: {res.status} -- {res.diagnosis}")
@@ -90,7 +144,8 @@ def run(
         typer.echo("nothing to resume: the stored run has already finished")
     typer.echo(
         f"t_final = {res.t_final:.4g} {scene.time_unit}, steps = {ds.attrs['num_steps']}, segments = {res.segments} "
-        f"(compiles {res.compiles}, after the first segment {res.compiles_after_first_segment}), "
+        f"(compiles {res.compiles}, {res.compiles_cached} of them from the cache, after the first segment "
+        f"{res.compiles_after_first_segment}), "
         f"wall = {res.wall_time_s:.1f} s"
     )
     last = ds.isel(time=-1)
@@ -103,17 +158,41 @@ def run(
     if figure:
         from .io.figures import shape_figure
 
-        png = Path(out) / f"{scene.name}.png"
         shape_figure(ds, png, title=f"{scene.name}: {res.status}")
         typer.echo(f"wrote {png}")
     raise typer.Exit(EXIT_OK if res.ok else EXIT_NUMERICAL)
+
+
+def _times(text: str | None, ds) -> list[float] | None:
+    """The `--times` of `plot`: numbers within the stored times, at most `figures.MAX_TIMES` of them."""
+    from .io.figures import MAX_TIMES, time_unit
+
+    if not text or not text.strip():
+        return None
+    try:
+        ts = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        fail(f"--times: expected numbers separated by commas, got {text!r}")
+    if len(ts) > MAX_TIMES:
+        fail(f"--times: at most {MAX_TIMES} times, got {len(ts)}")
+    t = ds["time"].values
+    lo, hi = float(t.min()), float(t.max())
+    tol = 1e-9 * max(abs(lo), abs(hi), 1.0)
+    for x in ts:
+        if not (math.isfinite(x) and lo - tol <= x <= hi + tol):
+            fail(f"--times: {x:g} is outside the stored times [{lo:g}, {hi:g}] {time_unit(ds)}")
+    return ts
 
 
 @app.command()
 def plot(
     result: Path = typer.Argument(..., metavar="RESULT.nc", help="a result file written by `capjax run`"),
     out: Optional[Path] = typer.Option(
-        None, "--out", "-o", help="figure file", show_default="RESULT_summary.png next to RESULT.nc"
+        None,
+        "--out",
+        "-o",
+        help="figure file (.png, .pdf, .svg, ...)",
+        show_default="RESULT_summary.png next to RESULT.nc",
     ),
     times: Optional[str] = typer.Option(
         None, "--times", help="comma-separated times (in the scene's time unit, t_H or t_e) for the shapes and tensions"
@@ -124,19 +203,13 @@ def plot(
     time, tensions T_s, T_phi, T_m (and pressures, if stored) along the arc length."""
     from .io import figures, netcdf
 
-    try:
-        ds = netcdf.load(result)
-        ts = None if not times else [float(x) for x in times.split(",") if x.strip()]
-    except ValueError as e:
-        fail(
-            str(e)
-            if "could not convert" not in str(e)
-            else f"--times: expected numbers separated by commas, got {times!r}"
-        )
-    missing = [v for v in ("r", "y", "arc_length", "deformation") if v not in ds]
-    if missing:
-        fail(f"{result}: not a capjax result (no {', '.join(missing)})")
     png = out or result.with_name(result.stem + ("_shapes.png" if shapes_only else "_summary.png"))
+    try:
+        ds = netcdf.load(result, needs=figures.SHAPES)
+        figures.check_path(png, "--out" if out else "figure")
+    except ValueError as e:
+        fail(str(e))
+    ts = _times(times, ds)
     title = f"{result.stem}: {ds.attrs.get('status', '')}"
     (figures.shape_figure if shapes_only else figures.summary_figure)(ds, png, times=ts, title=title)
     typer.echo(f"wrote {png}")
@@ -150,6 +223,33 @@ def info(scene_file: Path = typer.Argument(..., metavar="SCENE", help="scene fil
     from .info import report
 
     typer.echo("\n".join(report(scene)))
+
+
+cache_app = typer.Typer(help="The persistent compilation cache: `capjax cache info`, `capjax cache clear`.")
+app.add_typer(cache_app, name="cache")
+
+
+@cache_app.command("info")
+def cache_info():
+    """Print the cache folder in use, its number of entries and size."""
+    from .cache import ENV, cache_dir, cache_size
+
+    folder = cache_dir(_cache_dir)
+    if folder is None:
+        typer.echo(f"compilation cache: off (--cache-dir or {ENV})")
+        return
+    entries, size = cache_size(_cache_dir)
+    typer.echo(f"compilation cache: {folder} ({entries} entries, {size / 2**20:.1f} MiB)")
+
+
+@cache_app.command("clear")
+def cache_clear():
+    """Delete every compiled program in the cache folder (they are compiled again when needed)."""
+    from .cache import cache_size, clear_compilation_cache
+
+    entries, size = cache_size(_cache_dir)
+    folder = clear_compilation_cache(_cache_dir)
+    typer.echo(f"cleared {folder}: {entries} entries, {size / 2**20:.1f} MiB" if folder else "compilation cache: off")
 
 
 # --------------------------------------------------------------------------------------------
@@ -173,12 +273,39 @@ _register_plugins(app)
 
 
 def main(argv=None) -> int:
-    """Console entry point (`capjax = capjax.cli:main`); returns the exit code."""
+    """Console entry point (`capjax = capjax.cli:main`); returns the exit code. A usage error is one
+    line and exit 2; an unexpected exception one line and exit 1 (an `OSError`: exit 2, naming the
+    path), unless `--debug` is given."""
     try:
-        app(args=argv, prog_name="capjax")
+        code = app(args=argv, prog_name="capjax", standalone_mode=False)
     except SystemExit as e:
         return e.code if isinstance(e.code, int) else (0 if e.code is None else EXIT_BAD_INPUT)
-    return EXIT_OK
+    except typer.Abort:  # end of input at a prompt
+        typer.echo("Aborted!", err=True)
+        return 1
+    except Exception as e:
+        if hasattr(e, "format_message") and hasattr(e, "exit_code"):
+            usage: Any = e  # click's usage errors (typer vendors click: no stable class to name)
+            if type(e).__name__ == "NoArgsIsHelpError":  # `capjax` alone: the help
+                usage.show()
+            else:
+                ctx = getattr(e, "ctx", None)
+                see = f" (see {ctx.command_path} --help)" if ctx is not None else ""
+                typer.echo(f"capjax: error: {' '.join(usage.format_message().split())}{see}", err=True)
+            return usage.exit_code
+        if _debug:
+            raise
+        if isinstance(e, OSError):
+            where = f"{e.filename}: " if e.filename else ""
+            typer.echo(f"capjax: error: {where}{e.strerror or e}", err=True)
+            return EXIT_BAD_INPUT
+        typer.echo(
+            f"capjax: internal error: {type(e).__name__}: {' '.join(str(e).split())} "
+            "(rerun with --debug for the traceback; please report it)",
+            err=True,
+        )
+        return 1
+    return code if isinstance(code, int) else EXIT_OK
 
 
 if __name__ == "__main__":

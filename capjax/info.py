@@ -134,6 +134,12 @@ def notes(scene: Scene) -> list[str]:
             ratio = el.charging_time() / el.t_H
             ok = "holds" if ratio < 1e-2 else "DOES NOT hold: integrate the charge (periodic = false)"
             out.append(f"periodic mode assumes t_cap << t_H: t_cap / t_H = {ratio:.3g}, the assumption {ok}")
+    run = scene.run
+    if run.save_every > run.t_end * (1 + 1e-12):
+        out.append(
+            f"run.save_every = {run.save_every:g} is more than run.t_end = {run.t_end:g}: "
+            "only the rest shape and the end state are saved"
+        )
     t_e_s = None if scene.physical is None else scene.physical.scale("t_e")
     w = 0.0 if el is None else el.omega_te()
     if w > 0 and t_e_s is not None:
@@ -162,8 +168,9 @@ def _headline(scene: Scene) -> str:
             else f"{el.charging} charging integrated in time"
         )
         field = f", {kind} electric field ({mode})"
+    shape = scene.shape.kind + (f" {scene.shape.file}" if scene.shape.kind == "contour" else "")
     return (
-        f"scene {scene.name}: {scene.shape.kind} (N = {scene.shape.n}), {scene.membrane.law} membrane, "
+        f"scene {scene.name}: {shape} (N = {scene.shape.n}), {scene.membrane.law} membrane, "
         f"{scene.flow.kind} flow{field}"
     )
 

@@ -39,7 +39,7 @@ def length_factor(unit: str, to: str = "um") -> float:
 
 
 def parse_length(name: str, value, unit: str = "um", *, per_pixel: bool = False, example: str = "0.1 um") -> float:
-    """A positive, finite length in `unit`, from a number (already in `unit`) or a string "value unit".
+    """A positive, finite length in `unit`, from a number or a string "value [unit]" (no unit: `unit`).
 
     The string's unit is read by `length_factor`; with `per_pixel` a trailing "/px" or "/pixel" is
     allowed ("65 nm/px"). Raises `ValueError` naming `name`, the unit and the valid range (0, inf)."""
@@ -47,11 +47,14 @@ def parse_length(name: str, value, unit: str = "um", *, per_pixel: bool = False,
     if isinstance(value, str):
         m = (_LENGTH_PER_PIXEL if per_pixel else _LENGTH).fullmatch(value)
         try:
-            if m is None or not m.group(2):
-                raise ValueError(value)
-            v = float(m.group(1)) * length_factor(m.group(2), unit)
+            if m is None:  # 'nan', 'inf': numbers the pattern does not match, refused below with the range
+                v = float(value)
+            else:  # no unit: `unit`
+                v = float(m.group(1)) * (length_factor(m.group(2), unit) if m.group(2) else 1.0)
         except ValueError:
-            raise ValueError(f"{name}: {value!r} must be a number with a length unit, e.g. {example!r}") from None
+            raise ValueError(
+                f"{name}: {value!r} must be a number (in {unit}) or a number with a length unit, e.g. {example!r}"
+            ) from None
     else:
         try:
             v = float(value)

@@ -26,8 +26,8 @@ import dataclasses
 import math
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import diffrax
 import equinox as eqx
@@ -42,7 +42,7 @@ from .diagnostics import snapshot
 from .integrate.options import SolveOptions
 from .integrate.solve import Trajectory, solve_with_events
 from .integrate.status import Status, stack_mask
-from .io import netcdf
+from .io import check_writable, netcdf
 from .scene import RESUMABLE_CHANGES, Scene
 
 
@@ -102,12 +102,15 @@ def boundaries(scene: Scene) -> np.ndarray:
 
 
 class CompileCounter:
-    """Counts XLA compilations (and their seconds) while active, via jax.monitoring."""
+    """Counts XLA compilations (and their seconds) while active, via jax.monitoring; `cached`
+    of them were loaded from the persistent compilation cache (`capjax.cache`)."""
 
     EVENT = "/jax/core/compile/backend_compile_duration"
+    CACHE_HIT = "/jax/compilation_cache/cache_hits"
 
     def __init__(self):
         self.count = 0
+        self.cached = 0
         self.seconds = 0.0
 
     def _listen(self, event, duration_secs, **kw):
@@ -115,12 +118,18 @@ class CompileCounter:
             self.count += 1
             self.seconds += duration_secs
 
+    def _hit(self, event, **kw):
+        if event == self.CACHE_HIT:
+            self.cached += 1
+
     def __enter__(self):
         jax.monitoring.register_event_duration_secs_listener(self._listen)
+        jax.monitoring.register_event_listener(self._hit)
         return self
 
     def __exit__(self, *exc):
         jax.monitoring.unregister_event_duration_listener(self._listen)
+        jax.monitoring.unregister_event_listener(self._hit)
         return False
 
 
@@ -172,6 +181,7 @@ class RunResult:
     compiles_after_first_segment: int
     wall_time_s: float
     compile_time_s: float = 0.0
+    compiles_cached: int = 0  # of `compiles`, loaded from the persistent compilation cache
 
     @property
     def ok(self) -> bool:
@@ -200,20 +210,53 @@ def output_path(scene: Scene, out) -> Path:
     return Path(out) / f"{scene.name}.nc"
 
 
+def output_folder(out) -> Path:
+    """The folder `out`, made if missing; a `ValueError` naming `--out` if files cannot be written there."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out: {out} is a file, not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ValueError(f"--out: cannot make the folder {out} ({e.strerror or e})") from None
+    check_writable(out, "--out")
+    return out
+
+
 def check_resumable(scene: Scene, ds) -> tuple[State, float, Status]:
     """Validate that `ds` (a capjax result) can be continued with `scene`; return (state, t, status)."""
-    stored = Scene.from_resolved(netcdf.scene_of(ds))
+    try:
+        stored = Scene.from_resolved(netcdf.scene_of(ds))
+    except (KeyError, TypeError, ValueError) as e:
+        raise ValueError(f"--resume: cannot read the scene of the result file: {e}") from None
+    try:
+        status = Status(str(ds.attrs.get("status", Status.running)))
+    except ValueError:
+        raise ValueError(f"--resume: the result file's status {ds.attrs['status']!r} is not a capjax status") from None
     diff = scene.differences(stored, ignore=RESUMABLE_CHANGES)
     if diff:
         raise ValueError(
             f"--resume: the scene differs from the one in the result file in {', '.join(diff)} "
             f"(only {', '.join(RESUMABLE_CHANGES)} may change); run without --resume to start afresh"
         )
-    status = Status(str(ds.attrs.get("status", Status.running)))
     state = netcdf.read_state(ds, State)
     if not (np.all(np.isfinite(state.r)) and np.all(np.isfinite(state.y))):
         raise ValueError("--resume: the last stored state is not finite")
     return state, float(ds["time"].values[-1]), status
+
+
+def _counters(ds) -> tuple[float, int, int, int]:
+    """A stored run's wall time, steps, evaluations and segments, which a resumed run adds to."""
+    a = ds.attrs
+    try:
+        return (
+            float(a.get("wall_time_s", 0.0)),
+            int(a.get("num_steps", 0)),
+            int(a.get("num_vector_field_evaluations", 0)),
+            int(a.get("segments", 0)),
+        )
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"--resume: the result file's counters are not numbers ({e})") from None
 
 
 def run_scene(
@@ -237,8 +280,12 @@ def run_scene(
 
     `resume=True` continues from the last state in `out/NAME.nc`. `on_segment(k, t)` is
     called after segment k (1-based) is recorded: a progress hook, and the tests' way to
-    interrupt a run. An exception (or Ctrl-C) marks the file `interrupted` and re-raises."""
-    path = None if out is None else output_path(scene, out)
+    interrupt a run. An exception (or Ctrl-C) marks the file `interrupted` and re-raises.
+
+    An existing `out/NAME.nc`, without `resume`, is replaced once the first segment is integrated:
+    a run that fails before that leaves it as it was (`capjax run` refuses it without `--overwrite`)."""
+    path = None if out is None else output_path(scene, out if resume else output_folder(out))
+    replacing = path is not None and path.exists() and not resume
     times = boundaries(scene)
     model = scene.build()
     prev_wall, prev_steps, prev_evals, prev_segments = 0.0, 0, 0, 0
@@ -246,12 +293,10 @@ def run_scene(
     if resume:
         if path is None:
             raise ValueError("--resume needs the output folder of the run to continue")
-        old = netcdf.load(path)
+        old = netcdf.load(path, needs=("r", "y"))
+        check_writable(path.parent, "--out")
         state, t_start, old_status = check_resumable(scene, old)
-        prev_wall = float(old.attrs.get("wall_time_s", 0.0))
-        prev_steps = int(old.attrs.get("num_steps", 0))
-        prev_evals = int(old.attrs.get("num_vector_field_evaluations", 0))
-        prev_segments = int(old.attrs.get("segments", 0))
+        prev_wall, prev_steps, prev_evals, prev_segments = _counters(old)
         rec = _Record(*netcdf.columns(old))
         finished = old_status not in (Status.running, Status.interrupted, Status.end_time, Status.max_steps)
         if (
@@ -265,8 +310,6 @@ def run_scene(
         state = model.initial_state()
         rec = None
         todo = times
-    if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
     scales = None if scene.physical is None else dict(scene.physical.scales)
     options = scene.run.solve_options()
     stages = options.stages
@@ -296,6 +339,7 @@ def run_scene(
             "segments": prev_segments + k,
             "compiles": cc.count,
             "compile_time_s": cc.seconds,
+            "compiles_from_cache": cc.cached,
             "compiles_note": "XLA compilations during this session's integration loop: the snapshot and the "
             "segment function (plus two scalar ops diffrax evaluates while tracing) when "
             "nothing was cached, none after the first segment",
@@ -310,7 +354,11 @@ def run_scene(
     def flush(force=False):
         nonlocal last_write, write_cost
         since = time.perf_counter() - last_write
-        if path is None or (not force and since < max(write_every_s, write_cost / io_fraction)):
+        if (
+            path is None
+            or (replacing and k == 0)
+            or (not force and since < max(write_every_s, write_cost / io_fraction))
+        ):
             return
         assert rec is not None  # flushed only once the record exists
         t = time.perf_counter()
@@ -380,6 +428,7 @@ def run_scene(
         cc.count - first_seg_compiles if k else 0,
         wall(),
         cc.seconds,
+        cc.cached,
     )
 
 

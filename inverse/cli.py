@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from enum import Enum
 from pathlib import Path
-from typing import List, Optional
+from typing import Optional
 
 import typer
 
@@ -38,32 +38,40 @@ FLOW_PARAMETERS = ("Ca_f", "C")
 def _parse_free(free: str) -> tuple[str, ...]:
     names = tuple(k.strip() for k in free.split(",") if k.strip())
     bad = [k for k in names if k not in FLOW_PARAMETERS]
-    if not names or bad:
-        fail(f"--free: expected Ca_f or Ca_f,C (comma-separated names from {', '.join(FLOW_PARAMETERS)}), got {free!r}")
+    if not names or bad or len(set(names)) < len(names):
+        fail(
+            f"--free: expected Ca_f or Ca_f,C (comma-separated names from {', '.join(FLOW_PARAMETERS)}, each "
+            f"once), got {free!r}"
+        )
     if "Ca_f" not in names:
         fail(f"--free: must include Ca_f (the stiffness E_s = mu e a / Ca_f), got {free!r}")
     return names
 
 
+def _parse_start(text: str) -> dict[str, float] | None:
+    """NAME=VALUE pairs (names from FLOW_PARAMETERS, each once; values positive and finite), or None."""
+    d = {}
+    for item in filter(str.strip, text.split(",")):
+        key, eq, val = (t.strip() for t in item.partition("="))
+        try:
+            v = float(val)
+        except ValueError:
+            return None
+        if not eq or key not in FLOW_PARAMETERS or key in d or not 0 < v < float("inf"):
+            return None
+        d[key] = v
+    return d or None
+
+
 def _parse_starts(starts: list[str] | None) -> list[dict[str, float]]:
     out = []
     for text in starts or []:
-        d = {}
-        for item in text.split(","):
-            if not item.strip():
-                continue
-            key, eq, val = item.partition("=")
-            key = key.strip()
-            try:
-                v = float(val)
-            except ValueError:
-                v = float("nan")
-            if not eq or key not in FLOW_PARAMETERS or not (v > 0 and v < float("inf")):
-                fail(
-                    f"--start: expected NAME=VALUE pairs with NAME in {', '.join(FLOW_PARAMETERS)} and VALUE > 0 "
-                    f"(e.g. Ca_f=0.02,C=1), got {text!r}"
-                )
-            d[key] = v
+        d = _parse_start(text)
+        if d is None:
+            fail(
+                f"--start: expected NAME=VALUE pairs with NAME in {', '.join(FLOW_PARAMETERS)} (each once) and "
+                f"VALUE > 0 (e.g. Ca_f=0.02,C=1), got {text!r}"
+            )
         out.append(d)
     return out
 
@@ -78,8 +86,8 @@ def _flow_scene(rest: Rest, n: int, viscosity_ratio: float, kappa_b: float):
     if n < 8 or n > 128 or n % 2:
         fail(f"--n: the number of intervals N must be even, 8..128, got {n}")
     _positive_or_none("--viscosity-ratio", viscosity_ratio)
-    if kappa_b < 0:
-        fail(f"--kappa-b: must be >= 0 (0: no bending), got {kappa_b}")
+    if not 0 <= kappa_b < float("inf"):
+        fail(f"--kappa-b: must be finite and >= 0 (0: no bending), got {kappa_b}")
     import capjax
 
     from .problems import ExtensionalFlowScene
@@ -92,11 +100,26 @@ def _flow_scene(rest: Rest, n: int, viscosity_ratio: float, kappa_b: float):
         fail(str(e))
 
 
+def _output_folder(out: Path, files: list[str], overwrite: bool) -> None:
+    """Make the folder `out` for the result `files` before anything compiles (`capjax.run.output_folder`);
+    exit 2 if it cannot be written, or if one of `files` is there (an earlier result) and not `overwrite`."""
+    from capjax.run import output_folder
+
+    existing = [out / f for f in files if (out / f).exists()]
+    if existing and not overwrite:
+        fail(f"{existing[0]} exists: replace it with --overwrite (or choose another --out)")
+    try:
+        output_folder(out)
+    except ValueError as e:
+        fail(str(e))
+
+
 _REST_HELP = "rest (stress-free) shape: a sphere, or the Evans-Fung discocyte (RBC)"
 _N_HELP = "number of intervals N of the meridian (even; 12-16 suffice for D < 0.3)"
 _FREE_HELP = "parameters to optimise: Ca_f (the stiffness E_s = mu e a / Ca_f), or Ca_f,C"
 _C_HELP = "Skalak dilatation modulus C (the value when it is not free, else the start)"
 _START_HELP = "start, e.g. Ca_f=0.02,C=3 (repeat for several starts; the best is kept)"
+_OVERWRITE_HELP = "replace the result files of an earlier run in OUT (otherwise they are kept and the run refused)"
 
 
 def fit(
@@ -114,7 +137,7 @@ def fit(
         None, "--units", help="length unit of the file's columns, if the file does not state it (um, nm, px)"
     ),
     pixel_size: Optional[str] = typer.Option(
-        None, "--pixel-size", help="pixel size (um, or '65 nm') for pixel columns"
+        None, "--pixel-size", help="pixel size for pixel columns: um per pixel, or with a unit ('65 nm')"
     ),
     axis: str = typer.Option(
         "major", "--axis", help="symmetry axis: major, minor, or its angle in degrees (the flow direction is best)"
@@ -130,10 +153,11 @@ def fit(
     kappa_b: float = typer.Option(0.0, "--kappa-b", help="bending rigidity kappa_b / (a^2 E_s) (0: none)"),
     free: str = typer.Option("Ca_f", "--free", help=_FREE_HELP + " (C is poorly determined by one shape)"),
     c: float = typer.Option(1.0, "--C", help=_C_HELP),
-    start: Optional[List[str]] = typer.Option(
-        None, "--start", help=_START_HELP + "; default the small-deformation estimate"
+    start: Optional[list[str]] = typer.Option(
+        None, "--start", metavar="NAME=V,...", help=_START_HELP + "; default the small-deformation estimate"
     ),
     figure: bool = typer.Option(True, "--figure/--no-figure", help="write the observed-vs-fitted figure"),
+    overwrite: bool = typer.Option(False, "--overwrite", help=_OVERWRITE_HELP),
     transient: bool = typer.Option(
         False,
         "--transient/--steady",
@@ -149,8 +173,8 @@ def fit(
     steady shape (exact derivatives by the implicit function theorem). Writes OUT/STEM_fit.json
     (every result with standard errors, correlation, warnings and units), OUT/STEM_fit.csv (one
     row per cell, units in the column names) and OUT/STEM_fit.png (observed against fitted
-    contour; the fitted shape from a plain forward simulation). Exit code 3 if a fit did not
-    converge (results still written).
+    contour; the fitted shape from a plain forward simulation); existing ones are refused
+    unless --overwrite. Exit code 3 if a fit did not converge (results still written).
 
     With --transient the frames of the file are one cell's transient after the onset of the flow
     (their times since the onset in the time column) and are fitted together
@@ -172,7 +196,7 @@ def fit(
         fail("--viscosity and --strain-rate: give both (for E_s and G in uN/m) or neither")
     if transient and strain_rate is None:
         fail("--transient: needs --strain-rate (1/s): it sets the time scale t_H = Ca_f / e of the transient")
-    if not contour_file.is_file():
+    if not contour_file.exists():
         fail(f"{contour_file}: no such file")
     import capjax
 
@@ -186,19 +210,16 @@ def fit(
             ax = float(axis)
         except ValueError:
             ax = axis
-        try:
-            sigma = float(sigma_edge)  # a plain number: um
-        except ValueError:
-            sigma = sigma_edge  # with a unit: '20 nm'
         with _warnings.catch_warnings(record=True) as caught:
             _warnings.simplefilter("always")
-            observations = [observe.meridian_from_contour(k, sigma, axis=ax) for k in contours]
+            observations = [observe.meridian_from_contour(k, sigma_edge, axis=ax) for k in contours]
     except ValueError as e:
         fail(str(e))
     for w in caught:
         typer.echo(f"warning: {w.message}", err=True)
     scene = _flow_scene(rest, n, viscosity_ratio, kappa_b)
-    out.mkdir(parents=True, exist_ok=True)
+    stem = contour_file.stem
+    _output_folder(out, [f"{stem}_fit.{ext}" for ext in ("json", "csv", "png")[: 3 if figure else 2]], overwrite)
     t0 = time.perf_counter()
     options = {
         "sigma_edge": sigma_edge,
@@ -244,7 +265,6 @@ def fit(
         cells.append((contour, obs, res, check))
         label = f"frame {frame}" if frame is not None else contour_file.name
         typer.echo(f"[{k + 1}/{len(contours)}] {label}: " + res.summary().replace("\n", "\n  "))
-    stem = contour_file.stem
     payload = {
         "capjax_version": capjax.__version__,
         "command": "fit",
@@ -360,6 +380,7 @@ def design(
         help="start, e.g. Ca_f=0.01 (default: small-deformation estimate, or Ca_f = 0.01 for a tension limit)",
     ),
     check: bool = typer.Option(True, "--check/--no-check", help="forward check: a plain simulation at the design"),
+    overwrite: bool = typer.Option(False, "--overwrite", help=_OVERWRITE_HELP),
 ):
     """Choose the stiffness E_s (via Ca_f = mu e a / E_s; optionally C) by gradient so that a capsule
     in extensional flow reaches a target steady deformation, or keeps its maximum membrane
@@ -368,8 +389,9 @@ def design(
     Levenberg-Marquardt on log Ca_f with the exact derivative of the steady state; then a
     forward check (a plain simulation at the design, no Newton polish) reports its D and
     tension against the target. Writes OUT/design.json (values nondimensional and, given
-    --viscosity, --strain-rate and --radius-um, in uN/m and mN/m). Exit code 3 if the design
-    did not converge or the forward check found no steady state.
+    --viscosity, --strain-rate and --radius-um, in uN/m and mN/m); an existing one is refused
+    unless --overwrite. Exit code 3 if the design did not converge or the forward check found
+    no steady state.
 
     Example: capjax design --target-deformation 0.1 --viscosity 1e-3 --strain-rate 100
     --radius-um 4 --out design_out
@@ -405,6 +427,7 @@ def design(
         assert viscosity is not None and strain_rate is not None and radius_um is not None
         cond = dz.FlowConditions(viscosity, strain_rate, radius_um)
     st = {"C": c, **(starts[0] if starts else {})}
+    _output_folder(out, ["design.json"], overwrite)
     try:
         if target_deformation is not None:
             res = dz.design_for_deformation(
@@ -417,7 +440,6 @@ def design(
             )
     except ValueError as e:
         fail(str(e).replace("limit: ", "--max-tension-mN-per-m: ").replace("target_D: ", "--target-deformation: "))
-    out.mkdir(parents=True, exist_ok=True)
     payload = {
         "capjax_version": capjax.__version__,
         "command": "design",

@@ -85,7 +85,7 @@ def _rest_shape(rest, n):
     if isinstance(rest, tuple) and len(rest) == 2 and isinstance(rest[0], str):
         if rest[0] != "p2":
             raise ValueError(f"rest: unknown shape {rest[0]!r}")
-        return shapes.legendre_p2(n, float(rest[1]))
+        return shapes.legendre_p2(n, rest[1])
     r, y = rest
     r, y, _ = shapes.from_contour(np.asarray(r), np.asarray(y), n, unit_volume=True)
     return r, y

@@ -1,6 +1,22 @@
-import jax
+import os
+from pathlib import Path
+
+# One persistent compilation cache for the test session and every process it starts (CLI runs,
+# notebooks): a program that several tests build alike is compiled once. Cached and uncached
+# programs give bitwise-equal results (tests/test_cache.py). `CAPJAX_CACHE_DIR` moves or
+# (`off`) disables it; JAX itself reads `JAX_COMPILATION_CACHE_DIR` in the notebooks' processes.
+_CACHE = os.environ.setdefault("CAPJAX_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".cache" / "jax"))
+
+import jax  # noqa: E402
+
+from capjax.cache import enable_compilation_cache  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
+_folder = enable_compilation_cache(_CACHE)
+if _folder is not None:
+    os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(_folder))
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
 
 
 def central_gradient(f, p, *args, h: float = 1e-4):

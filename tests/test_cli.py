@@ -82,12 +82,21 @@ def test_run_resume_continues_a_run_with_a_later_end_time(tmp_path):
     out = tmp_path / "out"
     assert _invoke("run", _scene(tmp_path, 1.0), "--out", out, "--no-figure").exit_code == 0
     assert not (out / "drop.png").exists()
+    # issue 17: the finished result is refused, not replaced, without --resume or --overwrite
+    done = (out / "drop.nc").read_bytes()
+    again = _invoke("run", _scene(tmp_path, 1.0), "--out", out, "--no-figure")
+    assert again.exit_code == 2 and (out / "drop.nc").read_bytes() == done
+    assert f"{out / 'drop.nc'} exists: continue it with --resume or replace it with --overwrite" in again.output
     res = _invoke("run", _scene(tmp_path, 2.0), "--out", out, "--no-figure", "--resume")
     assert res.exit_code == 0, res.output
     assert "segments = 2" in res.output
     np.testing.assert_allclose(netcdf.load(out / "drop.nc")["time"].values, [0, 0.5, 1.0, 1.5, 2.0])
     bad = _invoke("run", _scene(tmp_path, 2.0), "--out", tmp_path / "none", "--resume")
     assert bad.exit_code == 2 and "no such result file" in bad.output
+    # --overwrite replaces it (here with the shorter run)
+    res = _invoke("run", _scene(tmp_path, 1.0), "--out", out, "--no-figure", "--overwrite")
+    assert res.exit_code == 0, res.output
+    np.testing.assert_allclose(netcdf.load(out / "drop.nc")["time"].values, [0, 0.5, 1.0])
 
 
 def test_numerical_failure_exits_3_and_keeps_the_partial_result(tmp_path):
@@ -180,9 +189,9 @@ def test_plot_writes_the_summary_figure_with_pressure_when_present(tmp_path):
 
 def test_help_and_the_installed_entry_point(tmp_path):
     res = _invoke("--help")
-    assert res.exit_code == 0 and all(c in res.output for c in ("run", "plot", "info", "Exit codes"))
+    assert res.exit_code == 0 and all(c in res.output for c in ("run", "plot", "info", "Exit codes", "--debug"))
     run_help = _invoke("run", "--help").output
-    for opt in ("--out", "--n", "--progress / --no-progress", "--figure / --no-figure", "--resume"):
+    for opt in ("--out", "--n", "--progress / --no-progress", "--figure / --no-figure", "--resume", "--overwrite"):
         assert opt in run_help
     assert cli.main(["info", str(EXAMPLES / "discocyte_extensional.toml")]) == 0
     assert cli.main(["info", str(tmp_path / "missing.toml")]) == 2
@@ -191,3 +200,149 @@ def test_help_and_the_installed_entry_point(tmp_path):
         [exe, "info", str(EXAMPLES / "discocyte_extensional.toml")], capture_output=True, text=True, timeout=120
     )
     assert p.returncode == 0 and "flow.Ca_f" in p.stdout
+
+
+# --------------------------------------------------------------------------------------------
+# issue 17: every ordinary mistake is one line and exit 2 before anything compiles; an existing
+# result is never replaced by accident; an unexpected error is one line (a traceback with --debug)
+
+
+def test_an_existing_result_or_figure_is_refused_and_the_flags_exclude_each_other(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "drop.png").write_bytes(b"a figure")
+    res = _invoke("run", _scene(tmp_path), "--out", out)
+    assert res.exit_code == 2 and f"{out / 'drop.png'} exists: continue it with --resume" in res.output
+    both = _invoke("run", _scene(tmp_path), "--out", out, "--resume", "--overwrite")
+    assert both.exit_code == 2 and "give one of them" in both.output
+    assert (out / "drop.png").read_bytes() == b"a figure" and [p.name for p in out.iterdir()] == ["drop.png"]
+    (out / "drop.nc").mkdir()
+    res = _invoke("run", _scene(tmp_path), "--out", out, "--overwrite")
+    assert res.exit_code == 2 and f"{out / 'drop.nc'} is not a file, and the output is written there" in res.output
+
+
+def test_an_interrupted_overwrite_before_the_first_segment_keeps_the_old_result(tmp_path, monkeypatch):
+    from capjax import run as run_mod
+
+    out = tmp_path / "out"
+    out.mkdir()
+    netcdf.write(_fake_dataset(False), out / "drop.nc")
+    old = (out / "drop.nc").read_bytes()
+
+    def interrupt(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(run_mod, "_integrate_segment", interrupt)
+    res = _invoke("run", _scene(tmp_path), "--out", out, "--overwrite", "--no-progress")
+    assert res.exit_code == 130
+    assert f"interrupted before the first segment; {out / 'drop.nc'} is as it was" in res.output
+    assert (out / "drop.nc").read_bytes() == old
+
+
+def test_bad_files_and_options_of_run_and_info_exit_2_before_compiling(tmp_path):
+    (tmp_path / "file").write_text("")
+    (tmp_path / "empty.toml").write_text("")
+    contour = tmp_path / "contour.toml"
+    contour.write_text('[shape]\nkind = "contour"\nfile = "nope.txt"\n')
+    junk = tmp_path / "junk"
+    junk.mkdir()
+    (junk / "drop.nc").write_bytes(b"\x89HDF\r\n\x1a\n" + bytes(500))
+    for args, fragment in [
+        (("run", contour), f"shape.file: {tmp_path / 'nope.txt'}: no such file"),
+        (("info", contour), f"shape.file: {tmp_path / 'nope.txt'}: no such file"),
+        (("run", tmp_path / "empty.toml"), "empty.toml: no tables"),
+        (("info", tmp_path / "empty.toml"), "empty.toml: no tables"),
+        (("run", _scene(tmp_path), "--out", tmp_path / "file"), "--out: " + str(tmp_path / "file") + " is a file"),
+        (("run", _scene(tmp_path), "--out", tmp_path / "file" / "x"), "--out: cannot make the folder"),
+        (("run", _scene(tmp_path), "--out", junk, "--resume"), f"{junk / 'drop.nc'}: cannot read it as NetCDF-4"),
+    ]:
+        res = _invoke(*args)
+        assert res.exit_code == 2 and res.output.startswith("capjax: error: ") and fragment in res.output, (
+            args,
+            res.output,
+        )
+
+
+def test_plot_checks_the_file_the_figure_path_and_the_times_before_drawing(tmp_path, monkeypatch):
+    nc = tmp_path / "r.nc"
+    netcdf.write(_fake_dataset(False), nc)
+    (tmp_path / "empty.nc").write_bytes(b"")
+    (tmp_path / "random.nc").write_bytes(np.random.default_rng(1).bytes(3000))
+    (tmp_path / "truncated.nc").write_bytes(nc.read_bytes()[:2000])
+    xr.Dataset({"x": ("a", np.arange(3.0))}).to_netcdf(tmp_path / "other.nc", engine="h5netcdf")
+
+    def drawn(*args, **kwargs):
+        raise AssertionError("drew a figure before checking its input")
+
+    monkeypatch.setattr(figures, "summary_figure", drawn)
+    for args, fragment in [
+        ((tmp_path / "empty.nc",), "empty.nc: cannot read it as NetCDF-4"),
+        ((tmp_path / "random.nc",), "random.nc: cannot read it as NetCDF-4"),
+        ((tmp_path / "truncated.nc",), "truncated.nc: cannot read it as NetCDF-4"),
+        ((tmp_path / "other.nc",), "other.nc: not a capjax result (no r, y)"),
+        ((nc, "--out", tmp_path / "none" / "f.png"), f"--out: {tmp_path / 'none' / 'f.png'}: no folder"),
+        ((nc, "--out", tmp_path / "f.xyz"), "unknown figure format .xyz; one of"),
+        ((nc, "--out", tmp_path / "f"), "unknown figure format (no extension)"),
+        ((nc, "--out", tmp_path), f"--out: {tmp_path} is a folder"),
+        ((nc, "--times", "1,x"), "--times: expected numbers separated by commas, got '1,x'"),
+        ((nc, "--times", "7"), "--times: 7 is outside the stored times [0, 3] t_H"),
+        ((nc, "--times", "nan"), "--times: nan is outside the stored times"),
+        ((nc, "--times", ",".join(["1"] * 13)), "--times: at most 12 times, got 13"),
+    ]:
+        res = _invoke("plot", *args)
+        assert res.exit_code == 2 and res.output.startswith("capjax: error: ") and fragment in res.output, (
+            args,
+            res.output,
+        )
+
+
+def test_plot_draws_what_the_file_has(tmp_path):
+    # issue 17: a result without the tensions (before: a KeyError traceback) gets the panels it can
+    nc = tmp_path / "thin.nc"
+    netcdf.write(_fake_dataset(False).drop_vars(["tension_s", "tension_phi", "tension_mean"]), nc)
+    res = _invoke("plot", nc, "--out", tmp_path / "thin.pdf")
+    assert res.exit_code == 0 and (tmp_path / "thin.pdf").read_bytes().startswith(b"%PDF")
+    netcdf.write(_fake_dataset(False)[["r", "y"]], nc)
+    assert _invoke("plot", nc).exit_code == 0 and _png_ok(tmp_path / "thin_summary.png")
+
+
+def test_main_turns_unexpected_errors_into_one_line_and_debug_shows_the_traceback(tmp_path, monkeypatch, capsys):
+    from capjax import info
+
+    scene = str(EXAMPLES / "discocyte_extensional.toml")
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("a bug\non two lines")
+
+    assert cli.main(["run"]) == 2  # a usage error is one line too
+    assert capsys.readouterr().err == "capjax: error: Missing argument 'SCENE'. (see capjax run --help)\n"
+    monkeypatch.setattr(info, "report", broken)
+    assert cli.main(["info", scene]) == 1
+    err = capsys.readouterr().err
+    assert err == (
+        "capjax: internal error: RuntimeError: a bug on two lines "
+        "(rerun with --debug for the traceback; please report it)\n"
+    )
+    with pytest.raises(RuntimeError, match="a bug"):
+        cli.main(["--debug", "info", scene])
+    monkeypatch.setenv("CAPJAX_DEBUG", "1")
+    with pytest.raises(RuntimeError, match="a bug"):
+        cli.main(["info", scene])
+    monkeypatch.delenv("CAPJAX_DEBUG")
+
+    def disk_full(*args, **kwargs):
+        raise OSError(28, "No space left on device", "out/x.nc")
+
+    monkeypatch.setattr(info, "report", disk_full)
+    assert cli.main(["info", scene]) == 2
+    assert capsys.readouterr().err == "capjax: error: out/x.nc: No space left on device\n"
+
+    # a command another package registers (as `inverse` does `fit` and `design`) is covered too
+    @cli.app.command("broken")
+    def _broken():
+        broken()
+
+    try:
+        assert cli.main(["broken"]) == 1 and "internal error: RuntimeError" in capsys.readouterr().err
+    finally:
+        cli.app.registered_commands.pop()

@@ -90,3 +90,73 @@ def test_bad_shape_parameters():
         shapes.legendre_p2(16, -1.2)
     with pytest.raises(ValueError, match="n:"):
         shapes.sphere(7)
+
+
+# --------------------------------------------------------------------------------------------
+# simple-curve check (capjax.geometry.simple_curve): the O(k log k) sweep line against a brute force
+
+
+def _brute_self_intersects(p, closed):
+    """Reference: every pair of non-adjacent segments, crossing or touching (O(k^2))."""
+    q = np.vstack([p, p[:1]]) if closed else p
+    seg = list(zip(q[:-1], q[1:]))
+
+    def orient(a, b, c):
+        return np.sign((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+
+    def within(a, b, c):  # c in the bounding box of segment ab
+        return min(a[0], b[0]) <= c[0] <= max(a[0], b[0]) and min(a[1], b[1]) <= c[1] <= max(a[1], b[1])
+
+    for i in range(len(seg)):
+        for j in range(i + 2, len(seg) - (1 if closed and i == 0 else 0)):
+            (a, b), (c, d) = seg[i], seg[j]
+            o = orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b)
+            if o[0] * o[1] < 0 and o[2] * o[3] < 0:
+                return True
+            if any(oi == 0 and within(*s, t) for oi, s, t in zip(o, [(a, b), (a, b), (c, d), (c, d)], [c, d, a, b])):
+                return True
+    return False
+
+
+def test_simple_curve_check_agrees_with_brute_force():
+    from capjax.geometry.simple_curve import self_intersects
+
+    rng = np.random.default_rng(7)
+    verdicts = []
+    for _ in range(300):
+        k = int(rng.integers(4, 13))
+        t = np.sort(rng.uniform(0, 2 * np.pi, k)) + rng.normal(0, rng.choice([0.0, 0.5, 2.0]), k)
+        p = rng.uniform(0.2, 1.0, k)[:, None] * np.stack([np.cos(t), np.sin(t)], 1)
+        for closed in (True, False):
+            want = _brute_self_intersects(p, closed)
+            assert self_intersects(p, closed=closed) == want, (p.tolist(), closed)
+            verdicts.append(want)
+    assert 0.1 < np.mean(verdicts) < 0.9  # both kinds of curve were tried
+    # touching counts, adjacent segments sharing a vertex do not (exact, degenerate cases)
+    square = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]])
+    figure_eight = np.array([[0.0, 0.0], [1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]])
+    touching = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [1.0, 0.0], [0.0, 2.0]])  # vertex 3 on edge 0
+    for p, want in ((square, False), (figure_eight, True), (touching, True)):
+        assert self_intersects(p, closed=True) == want == _brute_self_intersects(p, True)
+    assert not self_intersects(square, closed=False)
+
+
+def test_simple_curve_check_handles_large_contours():
+    # 2e5 points (a pairwise check would take hours; 1e6 take about a second, see the report)
+    from capjax.geometry.simple_curve import self_intersects
+
+    k = 200_000
+    t = np.linspace(0.0, 2.0 * np.pi, k, endpoint=False)
+    p = np.stack([1.3 * np.cos(t), 0.8 * np.sin(t)], 1)
+    assert not self_intersects(p, closed=True)
+    q = p.copy()
+    q[[1000, 150_000]] = q[[150_000, 1000]]  # two points swapped: the order is wrong
+    assert self_intersects(q, closed=True)
+    # the open meridians of from_contour go through the same check
+    th = np.linspace(0.0, np.pi, k)
+    r, y = np.sin(th), np.cos(th)
+    assert abs(shapes.from_contour(r, y, 16)[2] - 1.0) < 1e-6
+    r[[1000, 150_000]] = r[[150_000, 1000]]
+    y[[1000, 150_000]] = y[[150_000, 1000]]
+    with pytest.raises(ValueError, match="intersects itself"):
+        shapes.from_contour(r, y, 16)

@@ -95,6 +95,16 @@ def test_largest_object_is_chosen_and_others_are_reported():
     assert np.max(np.abs(centre - [30.2, 40.1])) < 0.05
 
 
+def test_two_cells_of_similar_size_are_refused():
+    # a second object of at least half the largest one's area is a second cell, not debris
+    n = 80
+    img = _disc(15.0, (22.2, 40.1), n) + _disc(12.0, (58.3, 40.2), n)
+    with pytest.raises(ValueError, match=r"image: found 2 objects of similar size \(\d+, \d+ px\^2\); one cell"):
+        O.contour_from_image(img, 1.0)
+    with pytest.raises(ValueError, match="mask: found 2 objects of similar size"):
+        O.contour_from_mask(img > 0.5, 1.0)
+
+
 # --------------------------------------------------------------------------------------------
 # the rasteriser
 
@@ -244,6 +254,27 @@ def test_read_image_refuses_missing_and_ambiguous_files(tmp_path):
     np.savez(tmp_path / "two.npz", a=np.zeros((5, 5)), b=np.ones((5, 5)))
     with pytest.raises(ValueError, match="name the one to read"):
         O.read_image(tmp_path / "two.npz")
+
+
+def test_read_image_refuses_unreadable_files_naming_them(tmp_path):
+    (tmp_path / "empty.npy").write_bytes(b"")
+    (tmp_path / "junk.npz").write_bytes(b"junk")
+    (tmp_path / "folder.png").mkdir()
+    np.save(tmp_path / "objects.npy", np.array([{"a": 1}], dtype=object), allow_pickle=True)
+    for name in ("empty.npy", "junk.npz", "objects.npy", "folder.png"):
+        with pytest.raises(ValueError, match=f"{name}: could not read the image"):
+            O.read_image(tmp_path / name)
+    np.save(tmp_path / "words.npy", np.array([["a", "b", "c"]] * 3))
+    with pytest.raises(ValueError, match="words.npy: expected real intensities .* got an array of <U1"):
+        O.read_image(tmp_path / "words.npy")
+
+
+def test_complex_and_oversized_arrays_are_refused():
+    with pytest.raises(ValueError, match="image: expected real intensities"):
+        O.contour_from_image(np.ones((5, 5)) * 1j, 0.1)
+    huge = np.broadcast_to(np.zeros(1, bool), (8193, 8193))  # no memory: the size is checked first
+    with pytest.raises(ValueError, match=r"mask: 8193 x 8193 pixels; at most 67108864 \(8192 x 8192\)"):
+        O.contour_from_mask(huge, 0.1)
 
 
 # --------------------------------------------------------------------------------------------

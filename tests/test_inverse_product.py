@@ -256,6 +256,164 @@ def test_cli_fit_refuses_a_file_without_units(tmp_path):
     assert res.exit_code == cli.EXIT_BAD_INPUT and "unit" in res.output
 
 
+# ---------------------------------------------------------------------------------------------
+# command line: contour files, options and earlier results, refused (or accepted) before any compile
+
+
+class _Reached(Exception):
+    """Raised in place of the fit or the design: the command got past all its input checks."""
+
+
+@pytest.fixture
+def reached(monkeypatch):
+    """Replace the fits and the designs by a stop that records their arguments."""
+    calls = []
+
+    def stop(*args, **kw):
+        calls.append(args)
+        raise _Reached
+
+    for module, name in (
+        (inverse.fit, "fit"),
+        (inverse.series, "fit_series"),
+        (D, "design_for_deformation"),
+        (D, "design_for_max_tension"),
+    ):
+        monkeypatch.setattr(module, name, stop)
+    return calls
+
+
+FIT = ("fit", CONTOUR, "--sigma-edge", 0.02)
+DESIGN = ("design", "--target-deformation", 0.1)
+_X, _Y = O.synthetic_contour(*shapes.sphere(16), 200, radius_um=4.0)
+_ROWS = [f"{a:.6f},{b:.6f}" for a, b in zip(_X, _Y)]
+_UM = "# units: um\n"
+
+
+def _text(rows):
+    return _UM + "\n".join(rows) + "\n"
+
+
+BAD_FILES = [
+    ("binary.csv", bytes(range(128, 256)), "not a text file (byte 0x80 at offset 0 is not UTF-8)"),
+    ("dir.csv", None, "cannot read the file"),
+    ("header.csv", "x_um,y_um\n", "no data rows (only the header 'x_um,y_um')"),
+    ("ragged.csv", _text(_ROWS + ["1,2,3"]), "line 202 has 3 columns, expected 2"),
+    ("word.csv", _text(_ROWS[:3] + ["1.0,abc"] + _ROWS[4:]), "line 5: 'abc' is not a number"),
+    ("columns.csv", "x,y,z\n1,2,3\n", "columns: unknown column 'z'"),
+    ("nan.csv", _text(_ROWS[:3] + ["nan,1"] + _ROWS[4:]), "contour: 1 point(s) are NaN or infinite"),
+    ("few.csv", _text(_ROWS[::20]), "too short, 10 points"),
+    ("open.csv", _text(_ROWS[:120]), "contour: open curve"),
+    ("gap.csv", _text(_ROWS[:50] + _ROWS[90:]), "contour: a gap in the curve"),
+    # two cells in one frame, each closed or explicitly closed (first point repeated)
+    ("two.csv", _text(_ROWS + [f"{a + 20:.6f},{b:.6f}" for a, b in zip(_X, _Y)]), "found 2 separate outlines"),
+    ("two_closed.csv", _text(_ROWS + _ROWS[:1] + [f"{a},{b + 20}" for a, b in zip(_X, _Y)]), "found 2 separate"),
+    ("frame.csv", "frame,x_um,y_um\n" + "".join(f"0.5,{r}\n" for r in _ROWS), "frame column must hold whole"),
+    (
+        "times.csv",
+        "frame,time,x_um,y_um\n" + "".join(f"0,{i // 100},{r}\n" for i, r in enumerate(_ROWS)),
+        "frame 0 has rows at different times (0 to 1)",
+    ),
+]
+
+
+@pytest.mark.parametrize("name, content, match", BAD_FILES, ids=[b[0] for b in BAD_FILES])
+def test_cli_fit_bad_contour_files_exit_2_naming_the_file_and_the_problem(tmp_path, reached, name, content, match):
+    path = tmp_path / name
+    if content is None:
+        path.mkdir()
+    elif isinstance(content, bytes):
+        path.write_bytes(content)
+    else:
+        path.write_text(content)
+    res = _invoke("fit", path, "--sigma-edge", 0.02, "--out", tmp_path / "out")
+    assert res.exit_code == cli.EXIT_BAD_INPUT, res.output
+    assert f"capjax: error: {path}" in res.output and match in res.output
+    assert not reached and not (tmp_path / "out").exists()
+
+
+def test_cli_fit_pixel_size_is_in_um_per_pixel_without_a_unit(tmp_path, reached):
+    # the help says um; a bare number, on the command line or in the file, is um per pixel
+    radii = []
+    for size in ("0.05", "0.05 um", "50 nm/px"):
+        res = _invoke("fit", PIXELS, "--sigma-edge", 0.02, "--pixel-size", size, "--out", tmp_path)
+        assert isinstance(res.exception, _Reached), res.output
+        radii.append(reached[-1][0].radius_um)
+    assert radii[0] == radii[1] == pytest.approx(radii[2], rel=1e-12) and abs(radii[0] - 2.0) < 0.02
+    bare = tmp_path / "bare.csv"
+    bare.write_text(PIXELS.read_text().replace("# pixel_size: 0.1 um\n", "# pixel_size: 0.05\n"))
+    assert isinstance(_invoke("fit", bare, "--sigma-edge", 0.02, "--out", tmp_path).exception, _Reached)
+    assert reached[-1][0].radius_um == radii[0]
+
+
+@pytest.mark.parametrize(
+    "commands, args, match",
+    [
+        ((FIT, DESIGN), ("--kappa-b", "nan"), "--kappa-b: must be finite and >= 0"),
+        ((FIT, DESIGN), ("--kappa-b", "inf"), "--kappa-b: must be finite and >= 0"),
+        ((FIT, DESIGN), ("--free", "Ca_f,Ca_f"), "--free: expected Ca_f or Ca_f,C"),
+        ((FIT, DESIGN), ("--start", "Ca_f=0.01,Ca_f=0.02"), "--start: expected NAME=VALUE pairs"),
+        ((FIT, DESIGN), ("--start", ","), "--start: expected NAME=VALUE pairs"),
+        ((FIT,), ("--sigma-edge", "nan"), "sigma_edge: must be a positive length in um"),
+        ((FIT,), ("--pixel-size", "-1", "--units", "px"), "pixel_size: must be a positive length in um per pixel"),
+    ],
+)
+def test_cli_fit_and_design_refuse_bad_option_values(tmp_path, reached, commands, args, match):
+    for command in commands:
+        res = _invoke(*command, *args, "--out", tmp_path)
+        assert res.exit_code == cli.EXIT_BAD_INPUT, res.output
+        assert match in res.output and not reached
+
+
+def test_cli_out_must_be_a_folder_that_can_be_made(tmp_path, reached):
+    file = tmp_path / "file"
+    file.write_text("not a folder")
+    for command in (FIT, DESIGN):
+        for out, match in ((file, f"--out: {file} is a file, not a folder"), (file / "sub", "--out: ")):
+            res = _invoke(*command, "--out", out)
+            assert res.exit_code == cli.EXIT_BAD_INPUT, res.output
+            assert match in res.output and str(out) in res.output and not reached
+    assert file.read_text() == "not a folder"
+
+
+def test_cli_earlier_results_are_kept_unless_overwrite(tmp_path, reached):
+    out = tmp_path / "out"
+    out.mkdir()
+    for command, name in ((DESIGN, "design.json"), (FIT, f"{CONTOUR.stem}_fit.png")):
+        (out / name).write_text("an earlier result")
+        res = _invoke(*command, "--out", out)
+        assert res.exit_code == cli.EXIT_BAD_INPUT, res.output
+        assert f"{out / name} exists: replace it with --overwrite" in res.output
+        assert (out / name).read_text() == "an earlier result"
+        calls = len(reached)
+        assert isinstance(_invoke(*command, "--out", out, "--overwrite").exception, _Reached)
+        assert len(reached) == calls + 1
+    # without the figure, an earlier figure is not this run's result
+    assert isinstance(_invoke(*FIT, "--out", out, "--no-figure").exception, _Reached)
+
+
+def test_a_large_contour_is_checked_and_binned_in_time_proportional_to_its_size(tmp_path):
+    # 2e5 points: the pairwise self-intersection check took hours here; the meridian and the
+    # misfit keep MAX_CONTOUR_POINTS / 2 + 1 points, the binned points' noise shrinks accordingly
+    k, m = 200_000, O.MAX_CONTOUR_POINTS
+    x, y = O.synthetic_contour(*shapes.legendre_p2(16, 0.3), k, radius_um=4.0)
+    path = tmp_path / "big.csv"
+    np.savetxt(path, np.c_[x, y], fmt="%.9f", delimiter=",", header="units: um")
+    (contour,) = O.read_contours(path)
+    obs = O.meridian_from_contour(contour, 0.02)
+    assert contour.n_points == obs.n_input == k and obs.n_points == m // 2 + 1
+    assert obs.sigma * obs.radius_um == pytest.approx(0.02 / math.sqrt(2 * k / m), rel=1e-12)
+    few = O.meridian_from_contour(O.contour_from_arrays(x[::100], y[::100], "um"), 0.02)
+    assert abs(obs.radius_um - few.radius_um) < 1e-5 and abs(obs.deformation() - few.deformation()) < 1e-4
+
+
+def test_a_file_of_many_frames_is_grouped_in_k_log_k(tmp_path):
+    path = tmp_path / "frames.csv"
+    path.write_text("frame,x_um,y_um\n" + "".join(f"{i},{i % 7},{i % 5}\n" for i in range(100_000)))
+    with pytest.raises(ValueError, match="frames.csv frame 0: contour: too short, 1 points"):
+        O.read_contours(path)
+
+
 def test_fit_report_csv_json_and_figure_content(tmp_path):
     """The writers of `capjax fit` on a hand-made result (no solve): CSV columns and units,
     JSON units, the figure file."""

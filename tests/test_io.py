@@ -9,6 +9,7 @@ on two cores; each run after it takes about a second).
 import dataclasses
 import json
 import math
+import re
 
 import equinox as eqx
 import numpy as np
@@ -184,3 +185,110 @@ def test_write_is_atomic(tmp_path, monkeypatch):
     monkeypatch.undo()
     assert netcdf.load(path).attrs["status"] == "old"  # the old file is intact
     assert [p.name for p in tmp_path.iterdir()] == ["x.nc"]  # no temporary left behind
+
+
+def _result(path, status="old", scene="{}"):
+    """A small stand-in result file (r, y over time) with the given `status` and `scene` attributes."""
+    ds = netcdf.from_columns(
+        np.arange(3.0), {"r": np.ones((3, 5)), "y": np.zeros((3, 5))}, {"status": status, "scene": scene}
+    )
+    netcdf.write(ds, path)
+    return path.read_bytes()
+
+
+def test_load_refuses_corrupted_and_foreign_files_by_name(tmp_path, capsys):
+    # issue 17: random bytes, an empty or truncated file, flipped bytes (h5py and h5netcdf then raise
+    # KeyError, RuntimeError, OSError; h5netcdf's half-made File warned as it was collected), a
+    # NetCDF file that is not a capjax result, a folder: a ValueError naming the file, nothing else
+    good = _result(tmp_path / "good.nc")
+    rng = np.random.default_rng(0)
+    files = {"random.nc": rng.bytes(4000), "empty.nc": b"", "truncated.nc": good[: len(good) // 2]}
+    for k in range(40):
+        bad = np.frombuffer(good, np.uint8).copy()
+        bad[rng.integers(0, bad.size, 4)] = rng.integers(0, 256, 4)
+        files[f"flipped{k}.nc"] = bad.tobytes()
+    for name, data in files.items():
+        (tmp_path / name).write_bytes(data)
+        try:
+            netcdf.load(tmp_path / name, needs=("r", "y"))
+        except ValueError as e:
+            assert str(e).startswith(str(tmp_path / name)), e
+    for k in ("random", "empty", "truncated"):
+        with pytest.raises(ValueError, match="cannot read it as NetCDF-4"):
+            netcdf.load(tmp_path / f"{k}.nc")
+    xr.Dataset({"x": ("a", np.arange(3.0))}).to_netcdf(tmp_path / "other.nc", engine="h5netcdf")
+    with pytest.raises(ValueError, match=r"other.nc: not a capjax result \(no r, y\)"):
+        netcdf.load(tmp_path / "other.nc", needs=("r", "y"))
+    with pytest.raises(ValueError, match="a folder"):
+        netcdf.load(tmp_path)
+    assert capsys.readouterr().err == ""
+
+
+def test_a_result_that_cannot_be_resumed_is_refused_before_compiling(tmp_path):
+    # issue 17: a scene attribute that is no capjax scene, an unknown status (before: a KeyError traceback)
+    scene = Scene.from_dict(DROP)
+    for attrs, fragment in [
+        ({"scene": '{"x": 1}'}, "--resume: cannot read the scene of the result file"),
+        ({"scene": "not json"}, "--resume: cannot read the scene of the result file"),
+        ({"scene": scene.to_json(), "status": "dancing"}, "--resume: the result file's status 'dancing'"),
+    ]:
+        _result(tmp_path / "drop.nc", **attrs)
+        with pytest.raises(ValueError, match=re.escape(fragment)):
+            run_mod.run_scene(scene, tmp_path, resume=True)
+
+
+def test_an_existing_result_is_kept_until_the_first_segment(tmp_path, monkeypatch):
+    # issue 17: a run over an existing file that fails before its first segment leaves the file as
+    # it was (before: replaced by the rest state as soon as the run started)
+    old = _result(tmp_path / "drop.nc")
+
+    def fails(*args, **kwargs):
+        raise Stop
+
+    monkeypatch.setattr(run_mod, "_integrate_segment", fails)
+    with pytest.raises(Stop):
+        run_mod.run_scene(Scene.from_dict(DROP), tmp_path)
+    assert (tmp_path / "drop.nc").read_bytes() == old and [p.name for p in tmp_path.iterdir()] == ["drop.nc"]
+
+
+def test_the_output_folder_is_checked_before_compiling(tmp_path, monkeypatch):
+    scene = Scene.from_dict(DROP)
+    (tmp_path / "file").write_text("")
+    for out, fragment in [
+        (tmp_path / "file", "--out: " + str(tmp_path / "file") + " is a file, not a folder"),
+        (tmp_path / "file" / "sub", "--out: cannot make the folder"),
+    ]:
+        with pytest.raises(ValueError, match=re.escape(fragment)):
+            run_mod.run_scene(scene, out)
+
+    def refused(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr("tempfile.TemporaryFile", refused)
+    with pytest.raises(ValueError, match=re.escape(f"--out: cannot write in {tmp_path} (Permission denied)")):
+        run_mod.run_scene(scene, tmp_path)
+
+
+def test_a_failed_write_names_the_file(tmp_path, monkeypatch):
+    def full(self, target, *a, **kw):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", full)
+    ds = netcdf.from_columns(np.array([0.0]), {"r": np.ones((1, 5)), "y": np.zeros((1, 5))}, {})
+    with pytest.raises(OSError) as e:
+        netcdf.write(ds, tmp_path / "x.nc")
+    assert e.value.filename == str(tmp_path / "x.nc") and "No space left" in str(e.value.strerror)
+
+
+def test_a_flow_grid_that_cannot_be_drawn_is_refused_before_evaluating():
+    from capjax.io.streamlines import flow_on_grid
+
+    model = capjax.CapsuleModel  # never reached: the grid is checked first
+    for kw, fragment in [
+        ({"shape": (1, 5)}, "shape[0] (n_y): must be an integer in [2, 2000], got 1"),
+        ({"shape": (10**6, 5)}, "shape[0] (n_y): must be an integer in [2, 2000]"),
+        ({"extent": (1.0, -1.0, 2.0)}, "extent: need y_min < y_max and r_max > 0"),
+        ({"extent": (-1.0, 1.0, math.nan)}, "extent[2]: got NaN"),
+    ]:
+        with pytest.raises(ValueError, match=re.escape(fragment)):
+            flow_on_grid(model, None, **kw)

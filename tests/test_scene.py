@@ -3,6 +3,8 @@
 import dataclasses
 import json
 import math
+import os
+import re
 from pathlib import Path
 
 import jax
@@ -281,6 +283,47 @@ BAD = [
     ("group range", "[flow]\nCa_f = 20.0\n", ["flow.Ca_f", "valid range is [-10, 10]"]),
     ("odd n", "[shape]\nn = 31\n", ["shape.n", "even integer"]),
     ("bad name", '[scene]\nname = "a/b"\n', ["scene.name"]),
+    # issue 17: names that are no file stem, huge text, step budgets, time grids, contour files
+    ("name '..'", '[scene]\nname = ".."\n', ["scene.name", "starting with a letter, digit or '_'", "'..'"]),
+    ("name empty", '[scene]\nname = ""\n', ["scene.name", "1 to 200"]),
+    ("name too long", f'[scene]\nname = "{"a" * 201}"\n', ["scene.name", "1 to 200", "(203 characters)"]),
+    (
+        "description too long",
+        f'[scene]\ndescription = "{"x" * 10_001}"\n',
+        ["scene.description", "at most 10000 characters", "(10003 characters)"],
+    ),
+    ("max_steps zero", "[run]\nmax_steps = 0\n", ["run.max_steps", "integer in [1, 1000000000]", "got 0"]),
+    ("max_steps negative", "[run]\nmax_steps = -5\n", ["run.max_steps", "got -5"]),
+    ("max_steps huge", "[run]\nmax_steps = 10000000000\n", ["run.max_steps", "[1, 1000000000]"]),
+    ("dt negative", "[run]\ndt = -1.0\n", ["run.dt", "valid range is (0, inf)"]),
+    ("dt beyond t_end", "[run]\nt_end = 5.0\ndt = 10.0\n", ["run.dt", "more than run.t_end = 5"]),
+    ("volume_limit", "[run]\nvolume_limit = 2.0\n", ["run.volume_limit", "valid range is (0, 1]"]),
+    (
+        "too many snapshots",
+        "[run]\nt_end = 100.0\nsave_every = 1e-9\n",
+        ["run.save_every", "1e+11 snapshots", "at most 100000", "save_every >= 0.001"],
+    ),
+    (
+        "too many snapshots, derived",
+        '[physical]\nradius = "5 um"\nyoung_modulus = "6.1 uN/m"\nviscosity_out = "1.6 mPa*s"\n'
+        'duration = "10 s"\nsave_interval = "1 ns"\n',
+        ["run.save_every (= save_interval / t_H, derived from [physical])", "at most 100000"],
+    ),
+    (
+        "contour file missing",
+        '[shape]\nkind = "contour"\nfile = "nope.txt"\n',
+        ["shape.file", "nope.txt: no such file"],
+    ),
+    ("contour file a folder", '[shape]\nkind = "contour"\nfile = "."\n', ["shape.file", "a folder"]),
+    (
+        "contour file not numbers",
+        '[shape]\nkind = "contour"\nfile = "s.toml"\n',
+        ["shape.file", "s.toml: not a table of numbers"],
+    ),
+    ("empty file", "", ["s.toml: no tables", "[shape]", "[run]", "docs/guide/scenes.md"]),
+    ("comments only", "# a scene\n\n", ["s.toml: no tables"]),
+    ("nan in an unused key", "[shape]\nepsilon = nan\n", ["shape.epsilon", "expected a finite number, got nan"]),
+    ("key outside a table", "n = 8\n", ["n: a key outside any table, got 8", "'shape'"]),
     # electric scenes
     (
         "negative sigma_r",
@@ -471,3 +514,50 @@ def test_valid_ranges_come_from_the_physics_modules_under_the_scene_keys(tmp_pat
     # a large bending rigidity is physical (a vesicle with a small E_s); 0 builds no bending
     assert _scene(tmp_path, "[membrane]\nkappa_b = 5.0\n[shape]\nn = 8\n").build().bending.rigidity == 5.0
     assert _scene(tmp_path, "[membrane]\nkappa_b = 0.0\nc0 = 500.0\n").membrane.bending() is None
+
+
+def test_scene_files_that_are_not_toml_text_are_refused_by_name(tmp_path):
+    # issue 17: binary, a folder, a FIFO (reading it would wait for ever), too large; and a
+    # contour file whose rows are single numbers or whose meridian is refused by `from_contour`
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(bytes(range(256)) * 4)
+    fifo = tmp_path / "fifo.toml"
+    os.mkfifo(fifo)
+    big = tmp_path / "big.toml"
+    big.write_text("# " + "x" * 1_000_000 + "\n")
+    for path, fragment in [
+        (binary, "binary.toml: not a text file (UTF-8)"),
+        (tmp_path, f"{tmp_path}: a folder"),
+        (fifo, "fifo.toml: not a regular file"),
+        (big, "big.toml: larger than the limit of 1 MB"),
+        (tmp_path / "missing.toml", "missing.toml: no such file"),
+    ]:
+        with pytest.raises(ValueError, match=re.escape(fragment)):
+            Scene.from_toml(path)
+    (tmp_path / "one.txt").write_text("0\n1\n2\n")
+    (tmp_path / "open.txt").write_text("".join(f"{np.sin(t)} {np.cos(t)}\n" for t in np.linspace(0.1, 3.0, 20)))
+    for name, fragment in [
+        ("one.txt", "needs two columns (r, y)"),
+        ("open.txt", "the meridian must start and end on the axis"),
+    ]:
+        with pytest.raises(ValueError, match=re.escape(f"shape.file: {tmp_path / name}: {fragment}")):
+            _scene(tmp_path, f'[shape]\nkind = "contour"\nfile = "{name}"\n')
+
+
+def test_solve_options_check_every_field_before_tracing():
+    # issue 17: the step budget, the first step and the events' limits (the scene renames them run.*)
+    for kw, fragment in [
+        ({"max_steps": 0}, "max_steps: must be an integer in [1, 1000000000], got 0"),
+        ({"dt0": 0.0}, "dt0: got 0; valid range is (0, inf)"),
+        ({"dt0": math.nan}, "dt0: got NaN"),
+        ({"pole_gap": -0.1}, "pole_gap: got -0.1; valid range is [0, 1]"),
+        ({"spacing_ratio": 2.0}, "spacing_ratio: got 2; valid range is [0, 1]"),
+        ({"volume_limit": 0.0}, "volume_limit: got 0; valid range is (0, 1]"),
+    ]:
+        with pytest.raises(ValueError, match=re.escape(fragment)):
+            capjax.SolveOptions(**kw)
+
+
+def test_a_save_interval_beyond_the_end_saves_the_end_and_info_says_so(tmp_path):
+    sc = _scene(tmp_path, "[run]\nt_end = 5.0\nsave_every = 10.0\n")
+    assert "only the rest shape and the end state are saved" in "\n".join(info.report(sc))

@@ -16,30 +16,33 @@ Richardson extrapolation remove it, leaving the discretisation error (spectral,
 """
 
 import equinox as eqx
+import jax.numpy as jnp
 import pytest
 
 import capjax
 from capjax.integrate import SolveOptions, simulate, solver_from_name
 
+# One compiled solve per law and solver: the capillary number (and lambda != 1) enter as arrays,
+# so both capillary numbers of a slope share it.
+_simulate = eqx.filter_jit(simulate)
 
-def _steady_d(law, ca, lam=1.0, n=16, t1=2000.0, solver="tsit5"):
+
+def _steady_d(law, ca, steady_tol, lam=1.0, n=16, t1=2000.0, solver="tsit5"):
     r, y = capjax.sphere(n)
-    model = capjax.CapsuleModel.create(r, y, law, capjax.Extensional(ca), viscosity_ratio=lam)
-    traj = eqx.filter_jit(simulate)(
-        model,
-        t1,
-        None,
-        options=SolveOptions(
-            solver=solver_from_name(solver), steady_tol=1e-4 * ca, rtol=1e-8, atol=1e-10, max_steps=50000
-        ),
+    lam = lam if lam == 1.0 else jnp.asarray(lam)
+    model = capjax.CapsuleModel.create(r, y, law, capjax.Extensional(jnp.asarray(ca)), viscosity_ratio=lam)
+    options = SolveOptions(
+        solver=solver_from_name(solver), steady_tol=steady_tol, rtol=1e-8, atol=1e-10, max_steps=50000
     )
+    traj = _simulate(model, t1, None, options=options)
     assert traj.status() == "steady_state", traj.diagnosis()
     return float(capjax.deformation(traj.state_final.r, traj.state_final.y))
 
 
 def _slope(law, ca, **kw):
-    d1 = _steady_d(law, ca, **kw)
-    d2 = _steady_d(law, 2 * ca, **kw)
+    # the steady tolerance of the smaller Ca, 1e-4 Ca, for both
+    d1 = _steady_d(law, ca, 1e-4 * ca, **kw)
+    d2 = _steady_d(law, 2 * ca, 1e-4 * ca, **kw)
     return 2 * d1 / ca - d2 / (2 * ca)  # D/Ca extrapolated to Ca -> 0
 
 

@@ -32,7 +32,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .._checks import check_range, is_concrete
+from .._checks import check_range, check_type, is_concrete
 from ..geometry.meridian import Geometry
 from ..kernels.quadrature import QuadraturePlan
 from .charging import AbstractCharging, ChargeState, FullCharging, MembraneElectrics, steady_state
@@ -52,11 +52,15 @@ class ElectricField(eqx.Module):
     periodic: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
-        if not isinstance(self.charging, AbstractCharging):
-            raise TypeError(
-                f"electric.charging: a charging law, FullCharging() or SimplifiedCharging(), got "
-                f"{self.charging!r} (the names 'full' and 'simplified' are for scene files)"
-            )
+        check_type(
+            "electric.charging",
+            self.charging,
+            AbstractCharging,
+            "a charging law, FullCharging() or SimplifiedCharging() (the names 'full' and 'simplified' are for scene "
+            "files)",
+        )
+        check_type("electric.membrane", self.membrane, MembraneElectrics, "MembraneElectrics(sigma_r, Cm, ...)")
+        check_type("electric.periodic", self.periodic, bool, "True or False")
         check_range("electric.Ca_e", self.capillary, 0.0, 1e3)
         if self.omega is not None:
             check_range("electric.omega", self.omega, 0.0, 1e6)

@@ -48,6 +48,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float
 
+from .._checks import check_integer, check_range
 from ..geometry import spectral
 from ..geometry.meridian import Geometry
 from ..geometry.spectral import EVEN, ODD
@@ -215,9 +216,16 @@ def flow_field_from_densities(
     (memory $\propto$ `batch_size`$\times N\times$`order`). Compiled once per shape
     (`equinox.filter_jit`); matched viscosities (`viscosity_ratio` 1 or None, see
     `boundary_integral.resolve_viscosity_ratio`) leave the double layer out."""
+    check_integer("order", order, 1, 64)
+    check_integer("batch_size", batch_size, 1)
+    if min_distance is not None:
+        check_range("min_distance", min_distance, 0.0, None)
     lam = resolve_viscosity_ratio(viscosity_ratio)
     unit = lam is None
-    pts = jnp.asarray(points, dtype=jnp.float64).reshape(-1, 2)
+    pts = jnp.asarray(points, dtype=jnp.float64)
+    if pts.shape[-1:] != (2,):
+        raise ValueError(f"points: must hold (r, y) pairs along the last axis, shape (P, 2), got shape {pts.shape}")
+    pts = pts.reshape(-1, 2)
     n_pts = pts.shape[0]
     # pad to a multiple of batch_size: one compilation serves any number of points up to it
     n_pad = max(batch_size, -(-n_pts // batch_size) * batch_size)

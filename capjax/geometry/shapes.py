@@ -10,7 +10,9 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from .._checks import check_intervals, check_range
 from .meridian import centroid, geometry, volume
+from .simple_curve import self_intersects
 from .spectral import nodes
 
 EVANS_FUNG_ALPHA = 1.385818
@@ -18,15 +20,13 @@ EVANS_FUNG_COEFFS = (0.207161, 2.002558, -1.122762)
 
 
 def _check_n(n: int) -> None:
-    if not isinstance(n, (int, np.integer)) or n < 8 or n % 2:
-        raise ValueError(f"n: the number of meridian intervals must be an even integer >= 8, got {n!r}")
+    check_intervals("n", n, hi=None)
 
 
 def sphere(n: int, radius: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """A sphere: $r=R\\sin\\theta$, $y=R\\cos\\theta$."""
     _check_n(n)
-    if not np.isfinite(radius) or radius <= 0:
-        raise ValueError(f"radius: must be a finite positive length, got {radius!r}")
+    check_range("radius", radius, 0.0, None, lo_open=True)
     th = nodes(n)
     return radius * np.sin(th), radius * np.cos(th)
 
@@ -38,8 +38,7 @@ def legendre_p2(n: int, epsilon: float) -> tuple[np.ndarray, np.ndarray]:
     Oblate for $\epsilon<0$. Valid for $-1<\epsilon<2$ (then $R>0$ and the meridian is
     a simple polar graph); the poles are at $\theta=0,\pi$."""
     _check_n(n)
-    if not np.isfinite(epsilon) or not (-0.95 <= epsilon <= 1.9):
-        raise ValueError(f"epsilon: the P2 coefficient must lie in [-0.95, 1.9] (R > 0 everywhere), got {epsilon!r}")
+    check_range("epsilon", epsilon, -0.95, 1.9)  # R > 0 everywhere
     th = nodes(n)
     shape = 1.0 + epsilon * 0.5 * (3.0 * np.cos(th) ** 2 - 1.0)
     # V = (2 pi / 3) int_0^pi R^3 sin(theta) dtheta = (4 pi / 3) c^3 <(1 + eps P2)^3>
@@ -66,29 +65,6 @@ def evans_fung(n: int) -> tuple[np.ndarray, np.ndarray]:
     r = a * np.sin(th)
     y = 0.5 * a * np.cos(th) * (c0 + c1 * s2 + c2 * s2**2)
     return r, y
-
-
-def _segments_intersect(p: np.ndarray) -> bool:
-    """True if the open polyline p (k x 2) intersects itself (non-adjacent segments)."""
-    a = p[:-1][:, None, :]
-    b = p[1:][:, None, :]
-    c = p[:-1][None, :, :]
-    d = p[1:][None, :, :]
-
-    def orient(u, v, w):
-        return np.sign(
-            (v[..., 0] - u[..., 0]) * (w[..., 1] - u[..., 1]) - (v[..., 1] - u[..., 1]) * (w[..., 0] - u[..., 0])
-        )
-
-    o1 = orient(a, b, c)
-    o2 = orient(a, b, d)
-    o3 = orient(c, d, a)
-    o4 = orient(c, d, b)
-    cross = (o1 * o2 < 0) & (o3 * o4 < 0)
-    k = p.shape[0] - 1
-    i, j = np.indices((k, k))
-    cross &= np.abs(i - j) > 1
-    return bool(cross.any())
 
 
 def from_contour(r, y, n: int, unit_volume: bool = True) -> tuple[np.ndarray, np.ndarray, float]:
@@ -127,7 +103,7 @@ def from_contour(r, y, n: int, unit_volume: bool = True) -> tuple[np.ndarray, np
     if np.any(r[1:-1] <= 0):
         raise ValueError("contour: interior points must have r > 0 (the contour touches the axis)")
     pts = np.stack([r, y], axis=1)
-    if _segments_intersect(pts):
+    if self_intersects(pts, closed=False):
         raise ValueError("contour: the meridian intersects itself (not a simple curve)")
     s = np.concatenate([[0.0], np.cumsum(seg)])
     length = s[-1]

@@ -2,6 +2,7 @@
 
 from .events import VOLUME_LIMIT as VOLUME_LIMIT
 from .options import SOLVERS as SOLVERS
+from .options import FirstStepPID as FirstStepPID
 from .options import SolveOptions as SolveOptions
 from .options import solver_from_name as solver_from_name
 from .options import solver_name as solver_name

@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import diffrax
 import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float
 
-from .._checks import check_range
+from .._checks import check_integer, check_range
 from .events import VOLUME_LIMIT
 
 # the names the scene files and the command line accept, and the solver each stands for
@@ -20,6 +22,8 @@ SOLVERS = {"tsit5": diffrax.Tsit5, "kvaerno5": diffrax.Kvaerno5, "euler": diffra
 # vector-field evaluations per step counted for each solver (its explicit stages; an implicit
 # solver's Newton iterations come on top)
 _STAGES = {diffrax.Tsit5: 6, diffrax.Kvaerno5: 5, diffrax.Euler: 1}
+# the largest step budget: beyond it a run is hours of steps of a collapsed step size
+MAX_STEPS = 10**9
 
 
 def solver_from_name(name: str) -> diffrax.AbstractSolver:
@@ -46,6 +50,19 @@ def stages(solver: diffrax.AbstractSolver) -> int:
     return 1 if tableau is None else len(tableau.c)
 
 
+class FirstStepPID(diffrax.PIDController):
+    """diffrax's PID controller that takes its first step from `first_step` (an array, traced
+    like any other argument) instead of diffeqsolve's `dt0`. Passing `dt0=None` to
+    diffeqsolve leaves no traced trace-time check in the program, hence no host callback,
+    so the compiled solve can be kept in JAX's persistent compilation cache."""
+
+    first_step: Float[Array, ""] = eqx.field(kw_only=True)
+
+    def init(self, terms, t0, t1, y0, dt0, args, func, error_order):
+        del dt0
+        return super().init(terms, t0, t1, y0, self.first_step, args, func, error_order)
+
+
 class SolveOptions(eqx.Module):
     r"""The solver and the limits of one solve.
 
@@ -56,10 +73,12 @@ class SolveOptions(eqx.Module):
       fixed-step scheme, kept as a baseline). A non-adaptive solver steps by `dt0`.
     - `rtol`, `atol`: the PID step-size controller's tolerances.
     - `dt0`: the first step (default $10^{-3}t_1$), or the fixed step of a non-adaptive solver.
-    - `max_steps`: the step budget.
+    - `max_steps`: the step budget, in [1, `MAX_STEPS`].
     - `steady_tol`: the steady-state stop, $\max|\dot{\mathbf x}|<$ `steady_tol` (every rate, the
       membrane charge's included); None drops it (gradients at a fixed time).
-    - `pole_gap`, `spacing_ratio`, `volume_limit`: the failure events' limits (`events`).
+    - `pole_gap`, `spacing_ratio`, `volume_limit`: the failure events' limits (`events`): the
+      poles' distance in $a$ and the smallest over the mean node spacing, in [0, 1]; the relative
+      volume drift, in (0, 1].
     """
 
     solver: diffrax.AbstractSolver = diffrax.Tsit5()
@@ -80,10 +99,14 @@ class SolveOptions(eqx.Module):
             )
         check_range("rtol", self.rtol, 1e-14, 1.0)
         check_range("atol", self.atol, 0.0, 1.0, lo_open=True)
-        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
-            raise ValueError(f"max_steps: must be a positive integer, got {self.max_steps!r}")
+        check_integer("max_steps", self.max_steps, 1, MAX_STEPS)
+        if self.dt0 is not None:
+            check_range("dt0", self.dt0, 0.0, None, lo_open=True)
         if self.steady_tol is not None:
             check_range("steady_tol", self.steady_tol, 0.0, None, lo_open=True)
+        check_range("pole_gap", self.pole_gap, 0.0, 1.0)
+        check_range("spacing_ratio", self.spacing_ratio, 0.0, 1.0)
+        check_range("volume_limit", self.volume_limit, 0.0, 1.0, lo_open=True)
         if not self.adaptive and self.dt0 is None:
             raise ValueError("dt0: the fixed-step Euler baseline needs an explicit time step")
 
@@ -99,11 +122,14 @@ class SolveOptions(eqx.Module):
     def solver_name(self) -> str:
         return solver_name(self.solver)
 
-    def controller(self) -> diffrax.AbstractStepSizeController:
-        """A PID controller for an adaptive solver, constant steps otherwise."""
-        if self.adaptive:
+    def controller(self, first_step=None) -> diffrax.AbstractStepSizeController:
+        """A PID controller for an adaptive solver (`FirstStepPID` when given the `first_step`),
+        constant steps otherwise."""
+        if not self.adaptive:
+            return diffrax.ConstantStepSize()
+        if first_step is None:
             return diffrax.PIDController(rtol=self.rtol, atol=self.atol)
-        return diffrax.ConstantStepSize()
+        return FirstStepPID(rtol=self.rtol, atol=self.atol, first_step=jnp.asarray(first_step))
 
 
-__all__ = ["SOLVERS", "SolveOptions", "solver_from_name", "solver_name", "stages"]
+__all__ = ["MAX_STEPS", "SOLVERS", "FirstStepPID", "SolveOptions", "solver_from_name", "solver_name", "stages"]

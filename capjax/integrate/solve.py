@@ -74,6 +74,9 @@ def solve_with_events(
         volume0=model.rest_volume,
         volume_limit=options.volume_limit,
     )
+    # an adaptive solve's first step goes through its controller (no traced check: cacheable)
+    controller = options.controller(first_step=dt0 if options.adaptive else None)
+    dt0 = None if options.adaptive else dt0
     return diffrax.diffeqsolve(
         diffrax.ODETerm(vf),
         options.solver,
@@ -82,7 +85,7 @@ def solve_with_events(
         dt0,
         state0,
         saveat=saveat,
-        stepsize_controller=options.controller(),
+        stepsize_controller=controller,
         event=diffrax.Event(conds),
         max_steps=options.max_steps,
         throw=False,

@@ -6,15 +6,33 @@
   T_phi, T_m along the arc length at chosen times, the pressure inside and
   outside along the arc length where the dataset has it, and the transmembrane
   potential V_m along the arc length in an electric scene (its amplitude |V_m| in
-  an AC periodic state; the paper's fig:vm, fig:vmrbc b).
+  an AC periodic state; the paper's fig:vm, fig:vmrbc b); a panel whose variables
+  the result lacks is left out.
+
+Both save atomically (`save`); `check_path` says, before anything is drawn, whether a path can
+be written.
 """
 
 from __future__ import annotations
 
 import json
+import os
+from pathlib import Path
 
+import matplotlib
 import numpy as np
+from matplotlib.backend_bases import FigureCanvasBase
 from matplotlib.figure import Figure  # no pyplot: the caller's backend (e.g. Jupyter inline) is left alone
+
+from . import check_writable
+
+# what a figure needs from a result, and what each optional row of the summary needs
+SHAPES = ("r", "y")
+HISTORY = ("deformation",)
+TENSIONS = ("arc_length", "tension_s", "tension_phi", "tension_mean")
+PRESSURES = ("arc_length", "pressure_in", "pressure_out")
+POTENTIAL = ("arc_length", "transmembrane_potential")
+MAX_TIMES = 12  # shapes in one figure (the paper's line styles repeat after 8)
 
 # the paper's sequence for t = 0, then later times, then the steady state
 PAPER_STYLES = [
@@ -27,6 +45,43 @@ PAPER_STYLES = [
     ("-", "C5"),
     ("--", "C9"),
 ]
+
+
+def has(ds, names) -> bool:
+    """Whether the result has every variable of `names`."""
+    return all(v in ds for v in names)
+
+
+def check_path(path, what: str = "--out") -> None:
+    """A `ValueError` naming `what` unless a figure can be saved as `path`: an extension matplotlib
+    writes, in an existing folder where files can be made (checked before drawing)."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{what}: {path} is a folder; give a file name")
+    formats = FigureCanvasBase.get_supported_filetypes()
+    if path.suffix[1:].lower() not in formats:
+        raise ValueError(
+            f"{what}: {path}: unknown figure format {path.suffix or '(no extension)'}; "
+            f"one of {', '.join('.' + k for k in sorted(formats))}"
+        )
+    if not path.parent.is_dir():
+        raise ValueError(f"{what}: {path}: no folder {path.parent}")
+    check_writable(path.parent, what)
+
+
+def save(fig: Figure, path, dpi: int) -> None:
+    """`fig.savefig` atomically (a temporary file, renamed over `path`): a failed save leaves the old figure."""
+    path = Path(path)
+    fmt = path.suffix[1:].lower() or matplotlib.rcParams["savefig.format"]
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.{fmt}")
+    try:
+        fig.savefig(tmp, dpi=dpi, format=fmt)
+        os.replace(tmp, path)
+    except OSError as e:
+        raise OSError(e.errno, f"cannot write the figure ({e.strerror or e})", str(path)) from e
+    finally:
+        if tmp.exists():
+            tmp.unlink()
 
 
 def time_indices(ds, times=None, k: int = 5, skip_rest: bool = False) -> list[int]:
@@ -107,15 +162,18 @@ def plot_potential(ax, ds, i) -> None:
 
 
 def plot_history(ax, ds) -> None:
+    """D against time, and the area change where the result has it."""
     t = ds["time"].values
     ax.plot(t, ds["deformation"].values, "-k", label="D")
     ax.set_xlabel(f"t / ${time_unit(ds)}$")
     ax.set_ylabel("D")
-    ax2 = ax.twinx()
-    ax2.plot(t, ds["area_change_percent"].values, "--", color="C1", label="area change")
-    ax2.set_ylabel("area change (%)", color="C1")
+    lines = list(ax.get_lines())
+    if "area_change_percent" in ds:
+        ax2 = ax.twinx()
+        ax2.plot(t, ds["area_change_percent"].values, "--", color="C1", label="area change")
+        ax2.set_ylabel("area change (%)", color="C1")
+        lines += ax2.get_lines()
     ax.set_title(f"deformation ({ds.attrs.get('status', '')})", fontsize=9)
-    lines = ax.get_lines() + ax2.get_lines()
     ax.legend(lines, [ln.get_label() for ln in lines], fontsize=7, loc="best")
 
 
@@ -127,31 +185,33 @@ def shape_figure(ds, path, times=None, title: str = "") -> None:
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=130)
+    save(fig, path, dpi=130)
+
+
+# the summary's rows below the shapes: a panel per chosen time, where the result has the variables
+_ROWS = ((plot_tensions, TENSIONS), (plot_pressure, PRESSURES), (plot_potential, POTENTIAL))
 
 
 def summary_figure(ds, path, times=None, title: str = "") -> None:
-    """Shapes and D(t) on top; tensions (and pressures, V_m, if present) along the arc length at up
-    to three of `times` (default: spread over the run, the rest shape left out) below."""
+    """Shapes and D(t) on top; tensions, pressures and V_m along the arc length, those the result has, at
+    up to three of `times` (default: spread over the run, the rest shape left out) below."""
     idx = time_indices(ds, times, k=3, skip_rest=True)[:3] if times is None else time_indices(ds, times)[:4]
-    has_p = "pressure_in" in ds and "pressure_out" in ds
-    has_v = "transmembrane_potential" in ds
-    rows = 2 + has_p + has_v
-    cols = max(2, len(idx))
+    panels = [(plot, names) for plot, names in _ROWS if has(ds, names)]
+    rows = 1 + len(panels)
+    cols = max(2, len(idx)) if panels else 2
     fig = Figure(figsize=(4.2 * cols, 3.6 * rows))
     grid = fig.add_gridspec(rows, cols)
-    plot_shapes(fig.add_subplot(grid[0, : cols // 2 + (cols % 2)]), ds, time_indices(ds, times))
-    plot_history(fig.add_subplot(grid[0, cols // 2 + (cols % 2) :]), ds)
-    for j, i in enumerate(idx):
-        plot_tensions(fig.add_subplot(grid[1, j]), ds, i)
-        if has_p:
-            plot_pressure(fig.add_subplot(grid[2, j]), ds, i)
-        if has_v:
-            plot_potential(fig.add_subplot(grid[2 + has_p, j]), ds, i)
+    split = cols // 2 + (cols % 2) if has(ds, HISTORY) else cols
+    plot_shapes(fig.add_subplot(grid[0, :split]), ds, time_indices(ds, times))
+    if has(ds, HISTORY):
+        plot_history(fig.add_subplot(grid[0, split:]), ds)
+    for row, (plot, _) in enumerate(panels, start=1):
+        for j, i in enumerate(idx):
+            plot(fig.add_subplot(grid[row, j]), ds, i)
     if title:
         fig.suptitle(title, fontsize=11)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save(fig, path, dpi=110)
 
 
 def plot_result(ds, path, title: str = "") -> None:

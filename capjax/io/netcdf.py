@@ -18,8 +18,10 @@ over the target, so a reader (or a crash) only ever sees a complete file.
 from __future__ import annotations
 
 import dataclasses
+import gc
 import json
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -217,7 +219,8 @@ def read_state(ds: xr.Dataset, state_cls, index: int = -1):
 
 
 def write(ds: xr.Dataset, path) -> None:
-    """Write atomically: a temporary file in the same folder, fsync, then rename over `path`."""
+    """Write atomically: a temporary file in the same folder, fsync, then rename over `path`.
+    An `OSError` (disk full, permission) names `path`."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     try:
@@ -225,25 +228,42 @@ def write(ds: xr.Dataset, path) -> None:
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
         os.replace(tmp, path)
+    except OSError as e:
+        raise OSError(e.errno, f"cannot write the result file ({e.strerror or e})", str(path)) from e
     finally:
         if tmp.exists():
             tmp.unlink()
 
 
-def load(path) -> xr.Dataset:
-    """Open a result file, load it into memory and close it (so it can be rewritten)."""
+def load(path, needs: tuple[str, ...] = ()) -> xr.Dataset:
+    """Open a result file, load it into memory and close it (so it can be rewritten). A file that
+    cannot be read, or lacks one of the per-time variables `needs`, is a `ValueError` naming it."""
     path = Path(path)
-    if not path.exists():
-        raise ValueError(f"{path}: no such result file")
+    if not path.is_file():
+        kind = "a folder" if path.is_dir() else "not a regular file" if path.exists() else "no such result file"
+        raise ValueError(f"{path}: {kind}")
+    error, hook = None, sys.unraisablehook
+    sys.unraisablehook = lambda _: None  # h5netcdf's half-made File warns as it is collected
     try:
         with xr.open_dataset(path, engine="h5netcdf") as ds:
-            return ds.load()
-    except OSError as e:
-        raise ValueError(f"{path}: cannot read it as NetCDF ({e})") from None
+            ds = ds.load()
+    except Exception as e:  # whatever a corrupted file makes h5py, h5netcdf or xarray raise
+        error = f"{path}: cannot read it as NetCDF-4 ({type(e).__name__}: {' '.join(str(e).split())[:200]})"
+    finally:
+        if error:
+            gc.collect(1)  # its cycles are young
+        sys.unraisablehook = hook
+    if error:
+        raise ValueError(error)
+    missing = [v for v in needs if v not in ds or ds[v].dims[:1] != ("time",)]
+    if missing or (needs and ds.sizes.get("time", 0) == 0):
+        raise ValueError(f"{path}: not a capjax result (no {', '.join(missing) or 'snapshots'})")
+    return ds
 
 
 def scene_of(ds: xr.Dataset) -> dict:
     """The resolved scene stored in a result file's `scene` attribute."""
-    if "scene" not in ds.attrs:
-        raise ValueError("the result file carries no `scene` attribute (not written by capjax?)")
-    return json.loads(ds.attrs["scene"])
+    try:
+        return json.loads(ds.attrs["scene"])
+    except (KeyError, TypeError, ValueError):
+        raise ValueError("no readable `scene` attribute (not written by capjax?)") from None

@@ -14,6 +14,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from .._checks import check_integer, check_range
 from ..flow.field import flow_field
 from ..geometry import spectral
 from ..geometry.spectral import EVEN, ODD
@@ -34,6 +35,23 @@ class GridFlow(NamedTuple):
     membrane_r: np.ndarray  #: meridian, radial coordinate
 
 
+MAX_GRID = 2000  # points along each axis: the boundary integral is evaluated at every one
+
+
+def _check_grid(extent, shape) -> None:
+    """Refuse a grid `flow_on_grid` cannot draw (before anything is evaluated)."""
+    if len(shape) != 2:
+        raise ValueError(f"shape: expected (n_y, n_r), got {shape!r}")
+    for name, n in zip(("shape[0] (n_y)", "shape[1] (n_r)"), shape):
+        check_integer(name, n, 2, MAX_GRID)
+    if extent is not None:
+        if len(extent) != 3:
+            raise ValueError(f"extent: expected (y_min, y_max, r_max), got {extent!r}")
+        y_min, y_max, r_max = (check_range(f"extent[{i}]", v) for i, v in enumerate(extent))
+        if not (y_min < y_max and r_max > 0):
+            raise ValueError(f"extent: need y_min < y_max and r_max > 0, got {tuple(extent)!r}")
+
+
 def flow_on_grid(
     model,
     state,
@@ -48,6 +66,7 @@ def flow_on_grid(
     `extent = (y_min, y_max, r_max)` (default: 1.6 times the capsule's half-extent around
     its centre, square), mirrored about the axis. `subtract_farfield` gives the
     disturbance velocity $\mathbf u-\mathbf u^\infty$ (outside and inside)."""
+    _check_grid(extent, shape)
     r_nodes = np.asarray(state.r)
     y_nodes = np.asarray(state.y)
     if extent is None:

@@ -27,18 +27,28 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._checks import check_integer, check_range
 from ..geometry import spectral
 from ..geometry.spectral import EVEN, ODD
 
 
 class QuadratureRule(eqx.Module):
-    """Parameters of the singular quadrature (defaults reach ~1e-12 on smooth shapes)."""
+    """Parameters of the singular quadrature (defaults reach ~1e-12 on smooth shapes): the grading
+    exponent $q$, the Gauss points of the graded and of the equal panels, and their lengths (in node
+    spacings): each target takes about 2 `near_points` + N `far_points` / `far_length` points."""
 
     grading: int = eqx.field(static=True, default=6)
     near_points: int = eqx.field(static=True, default=20)
     near_length: float = eqx.field(static=True, default=2.0)
     far_points: int = eqx.field(static=True, default=10)
     far_length: float = eqx.field(static=True, default=3.0)
+
+    def __check_init__(self):
+        check_integer("grading", self.grading, 1, 16)
+        check_integer("near_points", self.near_points, 1, 100)
+        check_range("near_length", self.near_length, 0.0, 100.0, lo_open=True)
+        check_integer("far_points", self.far_points, 1, 100)
+        check_range("far_length", self.far_length, 0.5, 100.0)
 
 
 class QuadraturePlan(eqx.Module):

@@ -23,27 +23,36 @@ import tomllib
 from .. import units
 from .._checks import renamed
 from ..capsule import CapsuleModel
-from .specs import ElectricSpec, FlowSpec, MembraneSpec, RunSpec, ShapeSpec, json_name, key_types
+from .specs import ElectricSpec, FlowSpec, MembraneSpec, RunSpec, ShapeSpec, json_name, key_types, read_text
 
 # run controls that may change between a run and its resume
 RESUMABLE_CHANGES = ("t_end", "max_steps")
 
-_NAME = re.compile(r"^[A-Za-z0-9_.+-]+$")
+# `name` is the outputs' file stem (OUT/NAME.nc, OUT/NAME.png, the hidden .NAME.nc.tmp while writing)
+_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]{0,199}")
+MAX_DESCRIPTION = 10_000  # characters
+MAX_SCENE_BYTES = 1_000_000
+
+
+def _short(v) -> str:
+    """`repr(v)`, cut to 60 characters (a message quotes a multi-megabyte value by its start)."""
+    r = repr(v)
+    return r if len(r) <= 60 else f"{r[:50]}... ({len(r)} characters)"
 
 
 def _typed(where: str, kind: type, v):
     """Check a TOML value's type against the spec field's; ints are accepted for floats."""
     if kind is str:
         if not isinstance(v, str):
-            raise ValueError(f"{where}: expected a string, got {v!r}")
+            raise ValueError(f"{where}: expected a string, got {_short(v)}")
         return v
     if kind is int:
         if isinstance(v, bool) or not isinstance(v, int):
-            raise ValueError(f"{where}: expected an integer, got {v!r}")
+            raise ValueError(f"{where}: expected an integer, got {_short(v)}")
         return v
     if kind is bool:
         if not isinstance(v, bool):
-            raise ValueError(f"{where}: expected true or false, got {v!r}")
+            raise ValueError(f"{where}: expected true or false, got {_short(v)}")
         return v
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         hint = ""
@@ -52,7 +61,9 @@ def _typed(where: str, kind: type, v):
                 '; quantities with units go in the [physical] table, e.g. strain_rate = "10 1/s" '
                 f"(keys: {', '.join(sorted(units.QUANTITIES))})"
             )
-        raise ValueError(f"{where}: expected a nondimensional number, got {v!r}{hint}")
+        raise ValueError(f"{where}: expected a nondimensional number, got {_short(v)}{hint}")
+    if not math.isfinite(v):
+        raise ValueError(f"{where}: expected a finite number, got {v}")
     return float(v)
 
 
@@ -71,9 +82,15 @@ class Scene:
     physical: units.Physical | None = None
 
     def __post_init__(self):
-        if not isinstance(self.name, str) or not _NAME.match(self.name):
+        if not isinstance(self.name, str) or not _NAME.fullmatch(self.name):
             raise ValueError(
-                f"scene.name: must be letters, digits or '._+-' (it names the output files), got {self.name!r}"
+                "scene.name: must be 1 to 200 letters, digits or '_.+-', starting with a letter, digit or '_' "
+                f"(it names the output files; default: the scene file's name), got {_short(self.name)}"
+            )
+        if not isinstance(self.description, str) or len(self.description) > MAX_DESCRIPTION:
+            raise ValueError(
+                f"scene.description: must be a string of at most {MAX_DESCRIPTION} characters, "
+                f"got {_short(self.description)}"
             )
         if self.flow.kind is None:  # a field alone: the fluid is at rest
             object.__setattr__(
@@ -148,14 +165,16 @@ class Scene:
     def from_toml(cls, path: str | Path) -> Scene:
         """Read a scene file; `[scene] name` defaults to the file's stem (it names the outputs)."""
         path = Path(path)
-        try:
-            text = path.read_text()
-        except OSError as e:
-            raise ValueError(f"{path}: cannot read the scene file ({e.strerror or e})") from None
+        text = read_text(path, MAX_SCENE_BYTES)
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as e:
             raise ValueError(f"{path}: malformed TOML: {e}") from None
+        if not data:
+            raise ValueError(
+                f"{path}: no tables; a scene file sets what differs from the defaults in tables "
+                f"{', '.join(f'[{t}]' for t in KNOWN)} (docs/guide/scenes.md)"
+            )
         data.setdefault("scene", {}).setdefault("name", path.stem)
         return cls.from_dict(data, base=path.parent)
 
@@ -164,10 +183,11 @@ class Scene:
         """A scene from the tables of a scene file (relative paths are taken from `base`)."""
         tables: dict[str, dict] = {}
         for table, values in data.items():
+            if not isinstance(values, dict):
+                where = f"[{table}] must be a table" if table in KNOWN else f"{table}: a key outside any table"
+                raise ValueError(f"{where}, got {_short(values)}; the tables are {sorted(KNOWN)}")
             if table not in KNOWN:
                 raise ValueError(f"unknown table [{table}]; expected one of {sorted(KNOWN)}")
-            if not isinstance(values, dict):
-                raise ValueError(f"[{table}] must be a table, got {values!r}")
             if table == "physical":
                 continue
             keys = KNOWN[table]

@@ -16,12 +16,15 @@ where a field's flat name differs from its key it is the field's `metadata["json
 from __future__ import annotations
 
 import dataclasses
+import io
 import typing
+import warnings
+from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
 
-from .._checks import check_range, renamed
+from .._checks import check_intervals, check_range, renamed
 from ..capsule import Bending, check_kinematic_factor
 from ..electrostatics.applied import ElectricField
 from ..electrostatics.charging import FullCharging, MembraneElectrics, SimplifiedCharging
@@ -50,6 +53,26 @@ def json_name(f: dataclasses.Field) -> str:
     return f.metadata.get("json", f.name)
 
 
+def read_text(path: str | Path, limit: int, what: str = "") -> str:
+    """The text of a regular UTF-8 file of at most `limit` bytes, else a `ValueError` naming `what: path`."""
+    path = Path(path)
+    where = f"{what}: {path}" if what else str(path)
+    try:
+        if not path.is_file():
+            kind = "a folder" if path.is_dir() else "not a regular file" if path.exists() else "no such file"
+            raise ValueError(f"{where}: {kind}")
+        with open(path, "rb") as f:
+            data = f.read(limit + 1)
+    except OSError as e:
+        raise ValueError(f"{where}: cannot read it ({e.strerror or e})") from None
+    if len(data) > limit:
+        raise ValueError(f"{where}: larger than the limit of {limit / 1e6:g} MB")
+    try:
+        return data.decode("utf-8-sig")  # a byte-order mark is allowed
+    except UnicodeDecodeError:
+        raise ValueError(f"{where}: not a text file (UTF-8)") from None
+
+
 def _choice(key: str, value, choices) -> None:
     if value not in choices:
         raise ValueError(f"{key}: must be one of {tuple(choices)}, got {value!r}")
@@ -66,15 +89,17 @@ class ShapeSpec:
     file: str | None = dataclasses.field(default=None, metadata={"json": "contour_file"})
 
     KINDS: ClassVar[tuple[str, ...]] = ("sphere", "legendre_p2", "evans_fung", "contour")
+    MAX_FILE_BYTES: ClassVar[int] = 10_000_000  # a contour file: some 10^5 points
 
     def __post_init__(self):
         _choice("shape.kind", self.kind, self.KINDS)
-        if not isinstance(self.n, int) or self.n < 8 or self.n > 256 or self.n % 2:
-            raise ValueError(f"shape.n: must be an even integer in [8, 256], got {self.n!r}")
+        check_intervals("shape.n", self.n)
         if self.kind == "legendre_p2":
             self.rest_shape()  # `shapes.legendre_p2` checks epsilon
-        if self.kind == "contour" and not self.file:
-            raise ValueError("shape.file: a contour scene needs the path of an (r, y) text file")
+        if self.kind == "contour":
+            if not self.file:
+                raise ValueError("shape.file: a contour scene needs the path of an (r, y) text file")
+            self.rest_shape()  # reads and checks the file (`shapes.from_contour`)
 
     def rest_shape(self) -> tuple[np.ndarray, np.ndarray]:
         if self.kind == "sphere":
@@ -84,10 +109,20 @@ class ShapeSpec:
                 return shapes.legendre_p2(self.n, self.epsilon)
         if self.kind == "evans_fung":
             return shapes.evans_fung(self.n)
-        data = np.loadtxt(str(self.file), comments="#", delimiter=None, ndmin=2)
-        if data.shape[1] < 2:
-            raise ValueError(f"shape.file: {self.file} needs two columns (r, y)")
-        r, y, _ = shapes.from_contour(data[:, 0], data[:, 1], self.n)
+        assert self.file is not None  # a contour scene has a file (`__post_init__`)
+        text = read_text(self.file, self.MAX_FILE_BYTES, "shape.file")
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)  # "input contained no data": refused below
+                data = np.loadtxt(io.StringIO(text), comments="#", ndmin=2)
+        except ValueError as e:
+            raise ValueError(f"shape.file: {self.file}: not a table of numbers ({e})") from None
+        if data.size == 0:
+            raise ValueError(f"shape.file: {self.file}: no data rows (r, y per line)")
+        if data.ndim != 2 or data.shape[1] < 2:
+            raise ValueError(f"shape.file: {self.file}: needs two columns (r, y), got {data.shape[-1]}")
+        with renamed({"contour": f"shape.file: {self.file}"}):
+            r, y, _ = shapes.from_contour(data[:, 0], data[:, 1], self.n)
         return r, y
 
 
@@ -247,13 +282,20 @@ class RunSpec:
     volume_limit: float = 0.05  # stop as `volume_lost` beyond this relative volume drift
     conserve_volume: bool = False  # remove the net normal flux (`capsule.remove_net_flux`)
 
+    MAX_SNAPSHOTS: ClassVar[int] = 100_000
+
     def __post_init__(self):
         check_range("run.t_end", self.t_end, 0.0, None, lo_open=True)
         check_range("run.save_every", self.save_every, 0.0, None, lo_open=True)
-        check_range("run.volume_limit", self.volume_limit, 0.0, 1.0, lo_open=True)
-        if self.dt is not None:
-            check_range("run.dt", self.dt, 0.0, self.t_end, lo_open=True)
+        if self.t_end / self.save_every > self.MAX_SNAPSHOTS:
+            raise ValueError(
+                f"run.save_every: got {self.save_every:g}, which with run.t_end = {self.t_end:g} makes "
+                f"{self.t_end / self.save_every:.3g} snapshots; at most {self.MAX_SNAPSHOTS} are stored "
+                f"(save_every >= {self.t_end / self.MAX_SNAPSHOTS:.3g})"
+            )
         self.solve_options()
+        if self.dt is not None and self.dt > self.t_end:
+            raise ValueError(f"run.dt: got {self.dt:g}, more than run.t_end = {self.t_end:g}")
 
     def save_times(self) -> np.ndarray:
         return np.arange(self.save_every, self.t_end + 1e-12, self.save_every)
@@ -267,6 +309,7 @@ class RunSpec:
             "dt0": "run.dt",
             "max_steps": "run.max_steps",
             "steady_tol": "run.steady_tol",
+            "volume_limit": "run.volume_limit",
         }
         with renamed(names):
             return SolveOptions(
@@ -280,4 +323,14 @@ class RunSpec:
             )
 
 
-__all__ = ["CHARGING", "ElectricSpec", "FlowSpec", "MembraneSpec", "RunSpec", "ShapeSpec", "json_name", "key_types"]
+__all__ = [
+    "CHARGING",
+    "ElectricSpec",
+    "FlowSpec",
+    "MembraneSpec",
+    "RunSpec",
+    "ShapeSpec",
+    "json_name",
+    "key_types",
+    "read_text",
+]

@@ -9,14 +9,16 @@ plane that contains the symmetry axis (both halves of the meridian). This subpac
    `x_um`), never guessed; or outlines it in an image or mask (`images`: `contour_from_image`,
    `contour_from_mask`, marching squares);
 2. validates it (`contour`: `validate_closed_contour`): at least 16 points, finite, no repeated
-   points, closed, not self-intersecting; each failure is a `ValueError` naming the problem;
+   points, closed, without gaps, one outline, not self-intersecting; each failure is a
+   `ValueError` naming the problem;
 3. turns it into a meridian (`meridian`: `meridian_from_contour`): area centroid and principal
    axes of the enclosed region (exact polygon moments, so independent of how densely the edge
    is sampled), the symmetry axis chosen as the major or minor principal axis or given as an
    angle, the curve split where the axis crosses it into its two halves, both halves
    resampled at the same normalised arc length and averaged, and the result scaled by its
    own equivalent radius $a=(3V/4\pi)^{1/3}$ and centred on its volume centroid: the
-   simulation's length unit and axial gauge.
+   simulation's length unit and axial gauge (a contour of more than `MAX_CONTOUR_POINTS`
+   points is binned to that many first).
 
 The `Observation` it returns holds the averaged meridian from north to south pole (r >= 0)
 in units of $a$, arc-length weights and the edge noise in units of $a$; `Observation.nodes(n)`
@@ -31,7 +33,6 @@ from ..synthetic import synthetic_contour as synthetic_contour
 from .contour import MIN_POINTS as MIN_POINTS
 from .contour import Contour as Contour
 from .contour import polygon_moments as polygon_moments
-from .contour import polygon_self_intersects as polygon_self_intersects
 from .contour import signed_area as signed_area
 from .contour import validate_closed_contour as validate_closed_contour
 from .files import PIXEL_UNITS as PIXEL_UNITS
@@ -43,6 +44,7 @@ from .images import contour_from_mask as contour_from_mask
 from .images import image_level as image_level
 from .images import observation_from_image as observation_from_image
 from .images import read_image as read_image
+from .meridian import MAX_CONTOUR_POINTS as MAX_CONTOUR_POINTS
 from .meridian import Observation as Observation
 from .meridian import meridian_from_contour as meridian_from_contour
 from .meridian import read_observation as read_observation

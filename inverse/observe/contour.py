@@ -1,8 +1,8 @@
 r"""Closed side-view contours: the `Contour` type, its checks and the polygon moments.
 
 `validate_closed_contour` refuses, each with a `ValueError` naming the problem: fewer than
-`MIN_POINTS` points, NaN/inf, zero extent, repeated points, an open curve and a
-self-intersecting one (`polygon_self_intersects`, segment orientation tests).
+`MIN_POINTS` points, NaN/inf, zero extent, repeated points, an open curve, a gap, several
+separate outlines and a self-intersecting curve (`capjax.geometry.simple_curve`, O(k log k)).
 `polygon_moments` gives the area, centroid and central second moments of the enclosed
 region, exact for the polygon (Green's theorem on each edge), so independent of how densely
 the edge is sampled.
@@ -13,6 +13,8 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+
+from capjax.geometry.simple_curve import self_intersects
 
 MIN_POINTS = 16
 
@@ -36,47 +38,22 @@ class Contour:
 # validation
 
 
-def _orient(a, b, c):
-    return (b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0])
-
-
-def polygon_self_intersects(p: np.ndarray) -> bool:
-    """True if the closed polygon `p` (k x 2, not repeated at the end) has two non-adjacent edges
-    that cross or touch. Vectorised in blocks (O(k^2) memory-bounded)."""
-    k = p.shape[0]
-    a = p
-    b = np.roll(p, -1, axis=0)
-    idx = np.arange(k)
-    block = max(1, 4_000_000 // max(k, 1))
-    for s in range(0, k, block):
-        i = idx[s : s + block, None]
-        a1, b1 = a[s : s + block, None, :], b[s : s + block, None, :]
-        a2, b2 = a[None, :, :], b[None, :, :]
-        o1, o2 = _orient(a1, b1, a2), _orient(a1, b1, b2)
-        o3, o4 = _orient(a2, b2, a1), _orient(a2, b2, b1)
-        cross = (o1 * o2 <= 0) & (o3 * o4 <= 0)
-        # exclude the edge itself and its two neighbours (they share a vertex)
-        d = np.abs(i - idx[None, :])
-        near = (d <= 1) | (d == k - 1)
-        # collinear but disjoint edges satisfy o == 0 without touching: check the bounding boxes
-        box = (
-            (np.minimum(a1[..., 0], b1[..., 0]) <= np.maximum(a2[..., 0], b2[..., 0]))
-            & (np.minimum(a2[..., 0], b2[..., 0]) <= np.maximum(a1[..., 0], b1[..., 0]))
-            & (np.minimum(a1[..., 1], b1[..., 1]) <= np.maximum(a2[..., 1], b2[..., 1]))
-            & (np.minimum(a2[..., 1], b2[..., 1]) <= np.maximum(a1[..., 1], b1[..., 1]))
-        )
-        if np.any(cross & box & ~near):
-            return True
-    return False
+def _separate_outlines(p: np.ndarray, gaps: np.ndarray, limit: float) -> bool:
+    """Whether the long segments `gaps` (index i: from point i to i + 1; the last index closes the
+    curve) split the closed curve `p` into two or more runs of points that each close within `limit`."""
+    starts = (np.roll(gaps, 1) + 1) % p.shape[0]  # the first point of the run that ends at each gap
+    closes = np.hypot(*(p[gaps] - p[starts]).T) <= limit
+    return gaps.size >= 2 and bool(np.all(closes)) and bool(np.all((gaps - starts) % p.shape[0] >= 2))
 
 
 def validate_closed_contour(x, y, source: str = "", open_gap_factor: float = 4.0) -> tuple[np.ndarray, np.ndarray]:
     """Check a closed contour and return it without a repeated closing point.
 
     Raises `ValueError`, naming the problem, for: mismatched lengths, fewer than 16
-    points, NaN/inf, zero extent, repeated points, an open curve (the gap between the last
-    and the first point is more than `open_gap_factor` times the median spacing) and a
-    self-intersecting curve."""
+    points, NaN/inf, zero extent, repeated points, gaps (segments longer than `open_gap_factor`
+    times the median spacing) that separate several outlines, an open curve (the gap between
+    the last and the first point), a self-intersecting curve (`capjax.geometry.simple_curve`,
+    O(k log k)) and a gap elsewhere (a missing part)."""
     where = f"{source}: " if source else ""
     x = np.asarray(x, dtype=np.float64).ravel()
     y = np.asarray(y, dtype=np.float64).ravel()
@@ -100,22 +77,38 @@ def validate_closed_contour(x, y, source: str = "", open_gap_factor: float = 4.0
     if np.any(seg[:-1] <= tiny):
         i = int(np.argmax(seg[:-1] <= tiny))
         raise ValueError(f"{where}contour: duplicate point: points {i} and {i + 1} coincide at ({x[i]:g}, {y[i]:g})")
+    median = float(np.median(seg[:-1]))
+    limit = open_gap_factor * median
+    gaps = np.flatnonzero(seg > limit)
+    if _separate_outlines(p, gaps, limit):
+        raise ValueError(
+            f"{where}contour: found {gaps.size} separate outlines (closed curves); one cell per frame expected: "
+            "give each cell its own frame number (a 'frame' column) or its own file"
+        )
     order = np.lexsort((y, x))
     same = np.hypot(np.diff(x[order]), np.diff(y[order])) <= tiny
     if np.any(same):
         j = int(np.argmax(same))
         i1, i2 = sorted((int(order[j]), int(order[j + 1])))
-        raise ValueError(f"{where}contour: duplicate point: points {i1} and {i2} coincide at ({x[i1]:g}, {y[i1]:g})")
-    median = float(np.median(seg[:-1]))
-    if seg[-1] > open_gap_factor * median:
         raise ValueError(
-            f"{where}contour: open curve: the gap between the last and the first point "
-            f"({seg[-1]:.3g}) is {seg[-1] / median:.1f} times the median spacing; "
-            "give the whole closed side view (both halves)"
+            f"{where}contour: duplicate point: points {i1} and {i2} coincide at ({x[i1]:g}, {y[i1]:g}): the curve "
+            "runs through it twice (it touches or crosses itself)"
         )
-    if polygon_self_intersects(p):
+    if seg[-1] > limit:
+        raise ValueError(
+            f"{where}contour: open curve: the gap between the last and the first point ({seg[-1]:.3g}) is "
+            f"{seg[-1] / median:.1f} times the median spacing; give the whole closed side view (both halves)"
+        )
+    if self_intersects(p, closed=True):
         raise ValueError(
             f"{where}contour: the curve intersects itself (edges cross); check the point order and the edge detection"
+        )
+    if gaps.size:
+        i = int(gaps[np.argmax(seg[gaps])])
+        raise ValueError(
+            f"{where}contour: {'a gap' if gaps.size == 1 else f'{gaps.size} gaps, the largest'} in the curve "
+            f"({seg[i]:.3g}, {seg[i] / median:.1f} times the median spacing) between points {i} and {i + 1}: "
+            "part of the outline is missing; give the whole closed side view, evenly sampled"
         )
     return x, y
 

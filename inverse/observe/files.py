@@ -23,6 +23,9 @@ PIXEL_UNITS = ("px", "pixel", "pixels", "pix")
 _HEADER_UNITS = re.compile(r"#\s*units?\s*[:=]\s*(\S+)", re.IGNORECASE)
 _HEADER_PIXEL = re.compile(r"#\s*pixel[_ ]size\s*[:=]\s*(.+)$", re.IGNORECASE)
 _HEADER_TIME = re.compile(r"#\s*time[_ ]units?\s*[:=]\s*(\S+)", re.IGNORECASE)
+_COMMENT = re.compile(r"^[ \t]*(#.*?)[ \t\r]*$", re.MULTILINE)  # a comment line
+_ROW = re.compile(r"^[ \t]*([^#\s].*?)[ \t\r]*$", re.MULTILINE)  # a line that is not blank or a comment
+MAX_FILE_BYTES = 2**30
 
 
 def _is_pixels(units: str | None) -> bool:
@@ -65,7 +68,7 @@ def contour_from_arrays(
     return Contour(xs, ys, None if time_s is None else float(time_s), frame, source)
 
 
-def _parse_columns(names: list[str]) -> tuple[dict[str, int], str | None, str | None]:
+def _parse_columns(names: list[str], where: str) -> tuple[dict[str, int], str | None, str | None]:
     """Map column names to roles (x, y, frame, time), with the length unit implied by names
     such as `x_um`, `y[px]` and the time unit by `time_ms`, `t[s]`."""
     roles: dict[str, int] = {}
@@ -78,20 +81,67 @@ def _parse_columns(names: list[str]) -> tuple[dict[str, int], str | None, str | 
             role = base
             if u is not None:
                 if unit is not None and u != unit:
-                    raise ValueError(f"columns: x and y are in different units ({unit!r}, {u!r})")
+                    raise ValueError(f"{where}columns: x and y are in different units ({unit!r}, {u!r})")
                 unit = u
         elif base in ("frame", "frames", "index", "image") and u is None:
             role = "frame"
         elif base in ("t", "time"):
             role, tunit = "time", u
         else:
-            raise ValueError(f"columns: unknown column {raw!r} (expected x, y and optionally frame, time)")
+            raise ValueError(f"{where}columns: unknown column {raw!r} (expected x, y and optionally frame, time)")
         if role in roles:
-            raise ValueError(f"columns: {role!r} appears twice")
+            raise ValueError(f"{where}columns: {role!r} appears twice")
         roles[role] = i
     if "x" not in roles or "y" not in roles:
-        raise ValueError(f"columns: need an x and a y column, got {names}")
+        raise ValueError(f"{where}columns: need an x and a y column, got {names}")
     return roles, unit, tunit
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _read_text(path) -> tuple[str, str]:
+    """The text of a file path or a text stream, and its name; unreadable, non-text or too large
+    files are a `ValueError` naming the file."""
+    if not isinstance(path, (str, os.PathLike)):
+        return path.read(), getattr(path, "name", "<stream>")
+    source = os.fspath(path)
+    try:
+        size = os.path.getsize(path)
+        if size > MAX_FILE_BYTES:
+            raise ValueError(
+                f"{source}: {size / 2**20:.0f} MiB; contour files of up to {MAX_FILE_BYTES // 2**20} MiB are read "
+                "(tens of millions of points): subsample the outline"
+            )
+        with open(path, encoding="utf-8-sig") as fh:  # -sig: a byte-order mark (Excel) is not a column name
+            return fh.read(), source
+    except UnicodeDecodeError as err:
+        raise ValueError(
+            f"{source}: not a text file (byte {err.object[err.start]:#04x} at offset {err.start} is not UTF-8); "
+            "give the contour as CSV or whitespace-separated text"
+        ) from None
+    except OSError as err:
+        raise ValueError(f"{source}: cannot read the file ({err.strerror or err})") from None
+
+
+def _bad_row(text: str, sep: str | None, ncol: int, skip: int) -> str:
+    """The first data line of `text` after line `skip` that is not `ncol` numbers, described."""
+    for number, line in enumerate(text.splitlines()[skip:], start=skip + 1):
+        cells = line.split("#", 1)[0].strip()
+        if not cells:
+            continue
+        cells = cells.split(sep) if sep else cells.split()
+        if len(cells) != ncol:
+            return f"line {number} has {len(cells)} columns, expected {ncol}"
+        bad = next((c for c in cells if not _is_number(c)), None)
+        if bad is not None:
+            return f"line {number}: {bad.strip()!r} is not a number"
+    return "could not read the numbers"
 
 
 def read_contours(path, units: str | None = None, pixel_size=None, delimiter: str | None = None) -> list[Contour]:
@@ -99,89 +149,82 @@ def read_contours(path, units: str | None = None, pixel_size=None, delimiter: st
 
     Columns: `x, y` (two unnamed columns are taken as x, y); with more, a header row must
     name them (`frame`, `time`, `x`, `y`, or `x_um`, `y_px`, ...). Rows with the same
-    `frame` (or, without a frame column, the same `time`) form one contour, in file order.
-    Lines starting with `#` are comments; `# units: um`, `# pixel_size: 0.1 um` and
-    `# time_unit: ms` are read from them. Explicit arguments override the file.
-    Time is returned in seconds (column unit from the name `time_ms`, the comment, or s)."""
-    if isinstance(path, (str, os.PathLike)):
-        with open(path, encoding="utf-8") as fh:
-            text = fh.read()
-        source = os.fspath(path)
-    else:
-        text = path.read()
-        source = getattr(path, "name", "<stream>")
+    `frame` (an integer; or, without a frame column, the same `time`) form one contour, in
+    file order. Text after `#` is a comment; `# units: um`, `# pixel_size: 0.1 um` and
+    `# time_unit: ms` lines are read. Explicit arguments override the file. The separator is
+    a comma, a semicolon or white space. Time is returned in seconds (column unit from the
+    name `time_ms`, the comment, or s). Files of up to `MAX_FILE_BYTES` are read."""
+    text, source = _read_text(path)
+    where = f"{source}: "
     file_units = file_pixel = None
     time_unit = "s"
-    body = []
-    for line in text.splitlines():
-        s = line.strip()
-        if not s:
-            continue
-        if s.startswith("#"):
-            if m := _HEADER_UNITS.match(s):
-                file_units = m.group(1)
-            elif m := _HEADER_PIXEL.match(s):
-                file_pixel = m.group(1).strip()
-            elif m := _HEADER_TIME.match(s):
-                time_unit = m.group(1)
-            continue
-        body.append(s)
-    if not body:
-        raise ValueError(f"{source}: no data rows")
-    sep = delimiter if delimiter is not None else ("," if "," in body[0] else None)
-    first = [c for c in (body[0].split(sep) if sep else body[0].split())]
-    try:
-        [float(c) for c in first]
-        header = None
-    except ValueError:
-        header = first
-        body = body[1:]
-    if header is not None:
-        roles, col_unit, col_tunit = _parse_columns(header)
-        time_unit = col_tunit or time_unit
-    else:
-        ncol = len(first)
-        if ncol != 2:
+    for comment in _COMMENT.finditer(text):
+        s = comment.group(1)
+        if m := _HEADER_UNITS.match(s):
+            file_units = m.group(1)
+        elif m := _HEADER_PIXEL.match(s):
+            file_pixel = m.group(1).strip()
+        elif m := _HEADER_TIME.match(s):
+            time_unit = m.group(1)
+    row = _ROW.search(text)
+    if row is None:
+        raise ValueError(f"{where}no data rows")
+    first = row.group(1)
+    sep = delimiter if delimiter is not None else next((c for c in ",;" if c in first), None)
+    cells = first.split(sep) if sep else first.split()
+    skip = 0  # lines before the numbers
+    if any(_is_number(c) for c in cells):
+        roles, col_unit, col_tunit = {"x": 0, "y": 1}, None, None
+        if len(cells) != 2:
             raise ValueError(
-                f"{source}: {ncol} unnamed columns; name them in a header row "
+                f"{where}{len(cells)} unnamed column(s); name them in a header row "
                 "(e.g. 'frame,time,x_um,y_um'); only two unnamed columns are read as x, y"
             )
-        roles, col_unit = {"x": 0, "y": 1}, None
+    else:
+        roles, col_unit, col_tunit = _parse_columns(cells, where)
+        skip = text.count("\n", 0, row.end()) + 1
+        if _ROW.search(text, row.end()) is None:
+            raise ValueError(f"{where}no data rows (only the header {first!r})")
+    time_unit = col_tunit or time_unit
     try:
-        data = np.loadtxt(io.StringIO("\n".join(body)), delimiter=sep, ndmin=2, dtype=np.float64)
-    except ValueError as err:
-        raise ValueError(f"{source}: could not read the numbers ({err})") from None
-    if data.shape[1] != len(roles):
-        raise ValueError(f"{source}: rows have {data.shape[1]} columns, the header names {len(roles)}")
+        data = np.loadtxt(io.StringIO(text), delimiter=sep, skiprows=skip, ndmin=2, dtype=np.float64)
+    except ValueError:
+        data = None
+    if data is None or data.shape[1] != len(roles):
+        raise ValueError(f"{where}{_bad_row(text, sep, len(roles), skip)}")
     unit = units if units is not None else (col_unit if col_unit is not None else file_units)
     pix = pixel_size if pixel_size is not None else (file_pixel if _is_pixels(unit) else None)
+    try:
+        scale = _scale_um(unit, pix)
+    except ValueError as err:
+        raise ValueError(f"{where}{err}") from None
     tfac = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "min": 60.0}.get(time_unit.lower())
     if tfac is None:
-        raise ValueError(f"time_unit: {time_unit!r} not understood (s, ms, us or min)")
+        raise ValueError(f"{where}time_unit: {time_unit!r} not understood (s, ms, us or min)")
+    for role in ("frame", "time"):
+        if role in roles and not np.all(np.isfinite(data[:, roles[role]])):
+            raise ValueError(f"{where}the {role} column has NaN or infinite entries")
+    if "frame" in roles and np.any(data[:, roles["frame"]] % 1):
+        raise ValueError(f"{where}the frame column must hold whole numbers (one per contour)")
     key = roles.get("frame", roles.get("time"))
-    groups: list[tuple[float, np.ndarray]] = []
     if key is None:
-        groups.append((0.0, data))
-    else:
-        col = data[:, key]
-        if not np.all(np.isfinite(col)):
-            raise ValueError(f"{source}: the frame/time column has NaN entries")
-        _, first_idx = np.unique(col, return_index=True)
-        for v in col[np.sort(first_idx)]:
-            groups.append((v, data[col == v]))
+        groups = [(0.0, data)]
+    else:  # the rows of each value of the key column, the values in file order: O(k log k)
+        values, first_row, which = np.unique(data[:, key], return_index=True, return_inverse=True)
+        members = np.split(np.argsort(which, kind="stable"), np.cumsum(np.bincount(which))[:-1])
+        groups = [(float(values[g]), data[members[g]]) for g in np.argsort(first_row)]
     out = []
     for v, rows in groups:
         t = None
         if "time" in roles:
             ts = rows[:, roles["time"]]
+            if np.ptp(ts) > 0:
+                raise ValueError(f"{where}frame {v:g} has rows at different times ({ts.min():g} to {ts.max():g})")
             t = float(ts[0]) * tfac
         frame = int(v) if "frame" in roles else None
         label = source if len(groups) == 1 else f"{source} frame {frame if frame is not None else v:g}"
-        out.append(
-            contour_from_arrays(
-                rows[:, roles["x"]], rows[:, roles["y"]], unit, pix, time_s=t, frame=frame, source=label
-            )
-        )
+        x, y = rows[:, roles["x"]] * scale, rows[:, roles["y"]] * scale
+        out.append(contour_from_arrays(x, y, "um", time_s=t, frame=frame, source=label))
     return out
 
 

@@ -3,9 +3,10 @@ r"""Images and masks of one cell -> its sub-pixel outline as a `Contour` (marchi
 `contour_from_mask` outlines a binary mask at the 0.5 level; `contour_from_image` a grey-level
 image at the level half-way between the cell and background intensities (`image_level`: Otsu's
 classes, their medians). The iso-line is found by marching squares with linear interpolation
-between pixel centres (`skimage.measure.find_contours`); the largest closed object is kept,
-objects cut by the image border are refused. `read_image` loads `.npy`, `.npz` or image files;
-`observation_from_image` goes on to the meridian. Pixel (row i, column j) has its centre at
+between pixel centres (`skimage.measure.find_contours`); the largest closed object is kept
+(smaller ones are ignored with a warning, one of at least half its area is refused as a second
+cell), objects cut by the image border are refused. `read_image` loads `.npy`, `.npz` or image
+files; `observation_from_image` goes on to the meridian. Pixel (row i, column j) has its centre at
 (x, y) = (j, i) * pixel size; pixel sizes are read by `capjax.lengths.parse_length`.
 """
 
@@ -23,10 +24,22 @@ from .contour import Contour, signed_area
 from .files import contour_from_arrays
 from .meridian import Observation, meridian_from_contour
 
+MAX_IMAGE_PIXELS = 2**26
+# a second closed object at least this fraction of the largest one's area is taken for a second cell
+SECOND_CELL_AREA = 0.5
+
 
 def _as_image(image, name: str) -> np.ndarray:
-    """A 2-D float64 array of finite values (an RGB(A) image is converted to grey, ITU-R 601 luma)."""
+    """A 2-D float64 array of finite values (an RGB(A) image is converted to grey, ITU-R 601 luma),
+    of at most `MAX_IMAGE_PIXELS` pixels."""
     a = np.asarray(image)
+    if not (a.dtype == bool or np.issubdtype(a.dtype, np.integer) or np.issubdtype(a.dtype, np.floating)):
+        raise ValueError(f"{name}: expected real intensities (integers or floats), got an array of {a.dtype}")
+    if a.ndim >= 2 and a.shape[0] * a.shape[1] > MAX_IMAGE_PIXELS:
+        raise ValueError(
+            f"{name}: {a.shape[0]} x {a.shape[1]} pixels; at most {MAX_IMAGE_PIXELS} (8192 x 8192) are "
+            "outlined: crop the image to the cell"
+        )
     if a.ndim == 3 and a.shape[-1] in (3, 4):
         a = a[..., :3].astype(np.float64) @ np.array([0.299, 0.587, 0.114])
     if a.ndim != 2:
@@ -49,7 +62,8 @@ def _object_contour_px(img: np.ndarray, level: float, name: str) -> tuple[np.nda
     (x = column, y = row), i.e. has negative signed area; a positive one bounds a hole. Curves
     that end on the image border are open: an object cut by the border. Returns x (column),
     y (row) of the largest closed object curve and the number of other objects (closed curves
-    that are not holes), after checking that no border-cut object is larger than it."""
+    that are not holes), after checking that none of them has `SECOND_CELL_AREA` of its area or
+    more and that no border-cut object is larger than it."""
     from skimage import measure
 
     if not (float(img.min()) < level < float(img.max())):
@@ -77,6 +91,12 @@ def _object_contour_px(img: np.ndarray, level: float, name: str) -> tuple[np.nda
         raise ValueError(f"{name}: empty: no closed outline found at level {level:.4g}")
     closed.sort(key=lambda t: t[0], reverse=True)
     area, x, y = closed[0]
+    cells = [a for a, _, _ in closed if a >= SECOND_CELL_AREA * area]
+    if len(cells) > 1:
+        raise ValueError(
+            f"{name}: found {len(cells)} objects of similar size ({', '.join(f'{a:.0f}' for a in cells)} px^2); "
+            "one cell per image expected: crop the image to one cell"
+        )
     big_cut = [a for a in cut if a > area]
     if big_cut:
         raise ValueError(
@@ -107,13 +127,10 @@ def contour_from_mask(mask, pixel_size_um, *, smooth_px: float = 0.0, source: st
     which turns the staircase into a smooth curve (at the cost of a curvature-dependent
     inward shift ~ smooth_px^2 kappa / 2 px). Refused: a non-2-D or non-finite array, an empty
     (or full) mask, an object cut by the image border, a pixel size <= 0 or non-finite.
-    Other, smaller objects are ignored with a warning."""
+    Smaller objects are ignored with a warning, one of half the largest area or more is
+    refused (a second cell)."""
     px = parse_length("pixel_size_um", pixel_size_um, "um", per_pixel=True)
-    m = np.asarray(mask)
-    if m.dtype != bool:
-        m = _as_image(m, "mask") != 0.0
-    elif m.ndim != 2 or min(m.shape) < 3:
-        _as_image(m, "mask")
+    m = _as_image(mask, "mask") != 0.0
     if not m.any():
         raise ValueError("mask: empty (no pixel is inside the cell); nothing to outline")
     img = m.astype(np.float64)
@@ -173,7 +190,8 @@ def contour_from_image(
     by about s^2 kappa / 2 px. Pixel (row i, column j) is centred at (x, y) = (j, i) * pixel size.
     Refused with a message naming the field: a non-2-D or non-finite image, a uniform image or
     a level outside the pixel range (empty), an object cut by the border, a pixel size <= 0
-    or non-finite. Other, smaller objects are ignored with a warning."""
+    or non-finite. Smaller objects are ignored with a warning, one of half the largest area or
+    more is refused (a second cell)."""
     px = parse_length("pixel_size_um", pixel_size_um, "um", per_pixel=True)
     img = _as_image(image, "image")
     if level is None:
@@ -209,22 +227,23 @@ def read_image(path) -> np.ndarray:
     ext = os.path.splitext(p)[1].lower()
     if not os.path.exists(p):
         raise ValueError(f"{p}: no such image file")
-    if ext == ".npy":
-        a = np.load(p, allow_pickle=False)
-    elif ext == ".npz":
-        with np.load(p, allow_pickle=False) as z:
-            keys = list(z.keys())
-            key = next((k for k in ("mask", "image") if k in keys), keys[0] if len(keys) == 1 else None)
-            if key is None:
-                raise ValueError(f"{p}: holds arrays {keys}; name the one to read 'mask' or 'image'")
-            a = z[key]
-    else:
-        import matplotlib.image as mpimg
+    try:
+        if ext == ".npy":
+            a = np.load(p, allow_pickle=False)
+        elif ext == ".npz":
+            with np.load(p, allow_pickle=False) as z:
+                keys = list(z.keys())
+                key = next((k for k in ("mask", "image") if k in keys), keys[0] if len(keys) == 1 else None)
+                a = None if key is None else z[key]
+        else:
+            import matplotlib.image as mpimg
 
-        try:
             a = mpimg.imread(p)
-        except Exception as err:
-            raise ValueError(f"{p}: could not read the image ({err})") from None
+    except Exception as err:  # numpy, zipfile and PIL raise many types for unreadable files
+        why = "not a NumPy file of numbers" if ext in (".npy", ".npz") else err
+        raise ValueError(f"{p}: could not read the image ({why})") from None
+    if a is None:
+        raise ValueError(f"{p}: holds the arrays {keys}; name the one to read 'mask' or 'image'")
     return _as_image(a, p)
 
 

@@ -32,8 +32,9 @@ class Observation:
     in units of the equivalent radius `radius_um`, centred on its volume centroid;
     `weights`: arc-length quadrature weights (mean 1) of the points; `sigma`: the standard
     deviation of each point's position normal to the curve, in units of a (the edge noise
-    of the two averaged halves, sigma_edge / sqrt(2)); `asymmetry_um`: rms difference between
-    the two halves (a check of the axis and of axisymmetry)."""
+    of the two averaged halves, sigma_edge / sqrt(2), less for a binned contour: see
+    `meridian_from_contour`); `asymmetry_um`: rms difference between the two halves (a check
+    of the axis and of axisymmetry)."""
 
     r: np.ndarray
     y: np.ndarray
@@ -71,6 +72,18 @@ class Observation:
         return self.r * self.radius_um, self.y * self.radius_um
 
 
+# a contour with more points is binned to this many before the spline (`_binned`): the meridian
+# keeps at most MAX_CONTOUR_POINTS // 2 intervals (`fine` below resolves them), so the misfit stays small
+MAX_CONTOUR_POINTS = 2048
+
+
+def _binned(x: np.ndarray, y: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """The means of `m` runs of consecutive points (lengths differing by at most one) of a closed curve."""
+    starts = (np.arange(m) * x.size) // m
+    counts = np.diff(np.append(starts, x.size))
+    return np.add.reduceat(x, starts) / counts, np.add.reduceat(y, starts) / counts
+
+
 def _arc_resample(px: np.ndarray, py: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
     """Resample an open polyline at m + 1 points equally spaced in arc length (ends kept)."""
     s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(px), np.diff(py)))])
@@ -100,10 +113,16 @@ def meridian_from_contour(
       about one output point per independent edge sample of each half, at least 16).
 
     The contour is interpolated by a periodic cubic spline in chord length (`dense`
-    evaluation points) before it is split, so coarse contours keep their curvature."""
+    evaluation points) before it is split, so coarse contours keep their curvature. A contour
+    of k > `MAX_CONTOUR_POINTS` points is first binned to that many means of k / MAX_CONTOUR_POINTS
+    consecutive points, whose edge noise is sigma_edge / sqrt(k / MAX_CONTOUR_POINTS) (`sigma`;
+    the centroid and axes still come from all points): time and memory stay O(k)."""
     sig = parse_length("sigma_edge", sigma_edge, "um", example="0.05 um")
     x, y = contour.x_um, contour.y_um
     _, c, mom = polygon_moments(x, y)
+    m = min(contour.n_points, MAX_CONTOUR_POINTS)
+    if m < contour.n_points:
+        x, y = _binned(x, y, m)
     evals, evecs = np.linalg.eigh(mom)  # ascending
     if isinstance(axis, str):
         if axis not in ("major", "minor"):
@@ -158,7 +177,7 @@ def meridian_from_contour(
         arc_a = (arc_a[0][::-1], arc_a[1][::-1])
     else:
         arc_b = (arc_b[0][::-1], arc_b[1][::-1])
-    n_out = max(MIN_POINTS, contour.n_points // 2) if n_points is None else int(n_points)
+    n_out = max(MIN_POINTS, m // 2) if n_points is None else int(n_points)
     if n_out < 8:
         raise ValueError(f"n_points: need at least 8 meridian intervals, got {n_points!r}")
     fine = 1024
@@ -184,7 +203,7 @@ def meridian_from_contour(
         r=ro / a,
         y=(yo - yc) / a,
         weights=w,
-        sigma=float(sig / math.sqrt(2.0) / a),
+        sigma=float(sig / math.sqrt(2.0 * contour.n_points / m) / a),
         radius_um=float(a),
         sigma_edge_um=sig,
         axis_angle_deg=angle,
