@@ -32,8 +32,10 @@ def check_range(
         return value
     try:
         v = float(value)
+    except OverflowError:  # an integer beyond float64
+        v = math.copysign(math.inf, value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a real number, got {value!r}") from None
+        raise ValueError(f"{name}: expected a real number, got {reprlib.repr(value)}") from None
     lo_s = "-inf" if lo is None else f"{lo:g}"
     hi_s = "inf" if hi is None else f"{hi:g}"
     rng = f"{'(' if lo_open or lo is None else '['}{lo_s}, {hi_s}{')' if hi_open or hi is None else ']'}"

@@ -62,6 +62,8 @@ def _typed(where: str, kind: type, v):
                 f"(keys: {', '.join(sorted(units.QUANTITIES))})"
             )
         raise ValueError(f"{where}: expected a nondimensional number, got {_short(v)}{hint}")
+    if isinstance(v, int) and abs(v) > 2**1023:  # beyond float64
+        raise ValueError(f"{where}: expected a finite number, got an integer of {len(str(abs(v)))} digits")
     if not math.isfinite(v):
         raise ValueError(f"{where}: expected a finite number, got {v}")
     return float(v)
