@@ -253,9 +253,14 @@ def fit(
         )
     records, rows, cells, ok_all = [], [], [], True
     for k, (contour, obs) in enumerate(zip(contours, observations)):
-        with _warnings.catch_warnings():
-            _warnings.simplefilter("ignore")
-            res = fit_mod.fit(obs, scene, starts=starts, free=free_names, viscosity=viscosity, strain_rate=strain_rate)
+        try:
+            with _warnings.catch_warnings():
+                _warnings.simplefilter("ignore")
+                res = fit_mod.fit(
+                    obs, scene, starts=starts, free=free_names, viscosity=viscosity, strain_rate=strain_rate
+                )
+        except ValueError as e:
+            fail(f"frame {contour.frame}: {e}")
         theta = [res.values[name] for name in scene.names]
         check = dz.forward_check(scene, theta) if all(v == v for v in theta) else None
         frame = contour.frame

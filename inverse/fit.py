@@ -47,10 +47,9 @@ def small_deformation_start(obs: Observation, scene: AbstractFitProblem, C: floa
     nu = float(theory.skalak_poisson(C))
     dd = abs(obs.deformation() - scene.rest_deformation())
     slope = 7.5 * (2.0 + nu) if scene.names[0] == "Ca_f" else theory.capsule_dc_steady_deformation_slope(nu)
-    sign = 1.0
-    if scene.names[0] == "Ca_f" and obs.deformation() < scene.rest_deformation():
-        sign = -1.0  # biaxial compression
-    return {scene.names[0]: sign * max(dd, 1e-3) / slope, scene.names[1]: C}
+    # positive: the capillary number is fitted in its logarithm (a cell less deformed than its rest
+    # shape starts at the smallest deformation, and the fit's residuals say how well it matches)
+    return {scene.names[0]: max(dd, 1e-3) / slope, scene.names[1]: C}
 
 
 def _follow_steady(args, steady: Steady):

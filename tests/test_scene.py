@@ -440,6 +440,7 @@ BAD = [
         '[physical]\nfrequency = "1 MHz"\npermittivity_out = 80\nconductivity_out = "1 S/m"\n',
         ["electric.omega_unit", "1/t_e"],
     ),
+    ("scene not a table", "scene = 5\n", ["[scene] must be a table", "5"]),
     ("integer beyond float64", "[flow]\nCa_f = 1" + "0" * 400 + "\n", ["flow.Ca_f", "finite number", "401 digits"]),
 ]
 

@@ -177,7 +177,9 @@ class Scene:
                 f"{path}: no tables; a scene file sets what differs from the defaults in tables "
                 f"{', '.join(f'[{t}]' for t in KNOWN)} (docs/guide/scenes.md)"
             )
-        data.setdefault("scene", {}).setdefault("name", path.stem)
+        if not isinstance(data.setdefault("scene", {}), dict):
+            raise ValueError(f"[scene] must be a table, got {_short(data['scene'])}")
+        data["scene"].setdefault("name", path.stem)
         return cls.from_dict(data, base=path.parent)
 
     @classmethod
