@@ -30,3 +30,10 @@ def central_gradient(f, p, *args, h: float = 1e-4):
         e = jnp.zeros(p.size).at[k].set(h)
         out.append((float(f(p + e, *args)) - float(f(p - e, *args))) / (2 * h))
     return np.asarray(out)
+
+
+def pytest_collection_modifyitems(config, items):
+    """The longest files first (the notebooks run in subprocesses for minutes), so that with
+    `-n 2 --dist loadfile` no worker is left with one of them at the end."""
+    first = ("test_notebooks.py", "test_small_deformation.py")
+    items.sort(key=lambda item: next((i for i, f in enumerate(first) if item.path.name == f), len(first)))
