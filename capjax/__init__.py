@@ -47,3 +47,16 @@ from .membrane.laws import ConstantTension as ConstantTension  # noqa: E402
 from .membrane.laws import NeoHookean as NeoHookean  # noqa: E402
 from .membrane.laws import Skalak as Skalak  # noqa: E402
 from .scene import Scene as Scene  # noqa: E402
+
+# the sweep's API (`capjax.run_sweep`, `capjax.Vary`, `capjax.SweepResult`; `capjax.sweep` is the module):
+# loaded on first use, as it brings xarray and the run machinery (`import capjax` stays light)
+_LAZY = {"run_sweep": ("sweep", "sweep"), "Vary": ("sweep", "Vary"), "SweepResult": ("sweep", "SweepResult")}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        module, attr = _LAZY[name]
+        return getattr(importlib.import_module(f".{module}", __name__), attr)
+    raise AttributeError(f"module 'capjax' has no attribute {name!r}")

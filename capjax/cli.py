@@ -144,13 +144,12 @@ def run(
         typer.echo("nothing to resume: the stored run has already finished")
     typer.echo(
         f"t_final = {res.t_final:.4g} {scene.time_unit}, steps = {ds.attrs['num_steps']}, segments = {res.segments} "
-        f"(compiles {res.compiles}, {res.compiles_cached} of them from the cache, after the first segment "
-        f"{res.compiles_after_first_segment}), "
-        f"wall = {res.wall_time_s:.1f} s"
+        f"(compiles after the first segment {res.compiles_after_first_segment}), "
+        f"wall = {res.wall_time_s:.1f} s: {res.compile_summary()}"
     )
     last = ds.isel(time=-1)
-    typer.echo(
-        f"D = {float(last.deformation):.5f}, area change = {float(last.area_change_percent):.3f} %, "
+    typer.echo(  # D to 7 significant digits, for a convergence study (the file's variable `deformation`)
+        f"D = {float(last.deformation):.7g}, area change = {float(last.area_change_percent):.3f} %, "
         f"volume drift = {float(last.volume_drift):.2e}, "
         f"error estimate = {ds.attrs['error_estimate_spectral_tail']:.1e}"
     )
@@ -225,26 +224,143 @@ def info(scene_file: Path = typer.Argument(..., metavar="SCENE", help="scene fil
     typer.echo("\n".join(report(scene)))
 
 
+def _steady_sweep(scene, vary, out: Path, overwrite: bool, progress: bool) -> int:
+    """`capjax sweep --steady`: the continuation of the entry-point group `capjax.steady` (the
+    `inverse` package's `steady_sweep`), called with each varied parameter's values by full name."""
+    from importlib.metadata import entry_points
+
+    import numpy as np
+
+    from .sweep import resolve_name
+
+    found = list(entry_points(group="capjax.steady"))
+    if not found:
+        fail(
+            "--steady: no steady-state continuation is installed (entry-point group capjax.steady, "
+            "e.g. the inverse package: pip install -e .)"
+        )
+    try:
+        steady = found[0].load()
+    except Exception as e:
+        fail(f"--steady: the continuation {found[0].value} could not be loaded: {e}")
+    values = {}
+    for v in vary:
+        table, key = resolve_name(v.name)
+        try:
+            values[f"{table}.{key}"] = np.asarray([float(x) for x in v.values])
+        except ValueError:
+            fail(f"--vary {table}.{key}: --steady continues along numbers, got {list(v.values)}")
+    return int(steady(scene, values, out, overwrite=overwrite, progress=progress))
+
+
+@app.command()
+def sweep(
+    scene_file: Path = typer.Argument(..., metavar="SCENE", help="base scene file (TOML)"),
+    vary: list[str] = typer.Option(
+        ...,
+        "--vary",
+        metavar="NAME=start:stop:count|NAME=v1,v2,...",
+        help="a varied parameter (TABLE.KEY or an unambiguous KEY, e.g. flow.Ca_f or Ca_f): count values from "
+        "start to stop (linear; 'log:start:stop:count' geometric), or a list; several --vary: their outer product",
+    ),
+    log: bool = typer.Option(False, "--log", help="geometric spacing for every start:stop:count"),
+    out: Path = typer.Option(Path("out"), "--out", "-o", help="output folder: writes OUT/NAME_sweep.nc"),
+    n: Optional[int] = typer.Option(None, "--n", help="override the scene's number of intervals N (even, 8..256)"),
+    overwrite: bool = typer.Option(False, "--overwrite", help="replace an existing OUT/NAME_sweep.nc"),
+    progress: Optional[bool] = typer.Option(
+        None, "--progress/--no-progress", help="progress bar", show_default="on when stderr is a terminal"
+    ),
+    workers: Optional[int] = typer.Option(
+        None, "--workers", help="run the chunks on a local Dask cluster of this many worker processes"
+    ),
+    scheduler: Optional[str] = typer.Option(
+        None, "--scheduler", metavar="ADDRESS", help="run the chunks on an existing Dask cluster (tcp://host:8786)"
+    ),
+    batch_size: Optional[int] = typer.Option(
+        None,
+        "--batch-size",
+        help="cases per chunk (one vmapped solve each)",
+        show_default="all cases in one chunk; with workers, cases / workers",
+    ),
+    steady: bool = typer.Option(
+        False, "--steady", help="trace the steady states along the values by continuation (the inverse package)"
+    ),
+):
+    """Integrate a batch of scenes that differ in the varied parameters as one vmapped solve.
+
+    Every case shares one compiled program; the result is one NetCDF file with a `case`
+    dimension (the varied parameters as coordinates along it) and the save grid as `time`.
+    A case that fails numerically keeps its status and never stops the others (exit 3 if any).
+    """
+    from .sweep import Vary
+
+    scene = _load_scene(scene_file, n)
+    try:
+        varied = [Vary.parse(v, log=log) for v in vary]
+    except ValueError as e:
+        fail(str(e))
+    show = sys.stderr.isatty() if progress is None else progress
+    if steady:
+        if workers is not None or scheduler is not None or batch_size is not None:
+            fail("--steady traces one branch in this process: --workers, --scheduler and --batch-size do not apply")
+        raise typer.Exit(_steady_sweep(scene, varied, out, overwrite, show))
+    from .sweep import sweep as run_sweep
+
+    try:
+        res = run_sweep(
+            scene,
+            varied,
+            out,
+            overwrite=overwrite,
+            progress=show,
+            workers=workers,
+            scheduler=scheduler,
+            batch_size=batch_size,
+        )
+    except ValueError as e:
+        fail(str(e))
+    except KeyboardInterrupt:
+        typer.echo("interrupted; the sweep's file is written only at the end, so nothing was written", err=True)
+        raise typer.Exit(EXIT_INTERRUPTED) from None
+    ds = res.dataset
+    d = res.final("deformation")
+    names = list(dict(res.cases[0].values))
+    for i, (case, status) in enumerate(zip(res.cases, res.status)):
+        values = ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}" for k, v in case.values)
+        typer.echo(f"case {i}: {values}: {status}, D = {d[i]:.6g}, t_final = {float(ds.t_final[i]):.4g}")
+    failed = sum(not s.ok for s in res.status)
+    typer.echo(
+        f"{len(res.cases)} cases of {', '.join(names)}: {len(res.cases) - failed} ended normally, {failed} failed; "
+        f"{res.chunks} chunk(s), compiles {res.compiles} ({res.compiles_cached} from the cache), "
+        f"wall = {res.wall_time_s:.1f} s ({res.wall_time_s / len(res.cases):.2f} s per case)"
+    )
+    typer.echo(f"wrote {res.path}")
+    raise typer.Exit(EXIT_OK if res.ok else EXIT_NUMERICAL)
+
+
 cache_app = typer.Typer(help="The persistent compilation cache: `capjax cache info`, `capjax cache clear`.")
 app.add_typer(cache_app, name="cache")
 
 
 @cache_app.command("info")
 def cache_info():
-    """Print the cache folder in use, its number of entries and size."""
-    from .cache import ENV, cache_dir, cache_size
+    """Print the cache folder in use, its number of entries (compiled programs and stored exports) and size."""
+    from .cache import ENV, cache_dir, cache_size, export_count
 
     folder = cache_dir(_cache_dir)
     if folder is None:
         typer.echo(f"compilation cache: off (--cache-dir or {ENV})")
         return
     entries, size = cache_size(_cache_dir)
-    typer.echo(f"compilation cache: {folder} ({entries} entries, {size / 2**20:.1f} MiB)")
+    exports = export_count(_cache_dir)
+    typer.echo(
+        f"compilation cache: {folder} ({entries} entries, {exports} of them stored exports, {size / 2**20:.1f} MiB)"
+    )
 
 
 @cache_app.command("clear")
 def cache_clear():
-    """Delete every compiled program in the cache folder (they are compiled again when needed)."""
+    """Delete every compiled program and stored export in the cache folder (made again when needed)."""
     from .cache import cache_size, clear_compilation_cache
 
     entries, size = cache_size(_cache_dir)

@@ -59,7 +59,7 @@ def client_for(workers: int | None = None, scheduler: str | None = None) -> Iter
             n_workers=workers,
             threads_per_worker=1,
             processes=True,
-            dashboard_address=None,
+            dashboard_address=None,  # pyright: ignore[reportArgumentType]  (None disables it, as documented)
             env=env,
         ) as cluster,
         Client(cluster) as client,

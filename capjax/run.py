@@ -37,6 +37,7 @@ import numpy as np
 import xarray as xr
 
 from . import __version__
+from .cache import EXPORT_LOAD_SPAN, EXPORT_LOADED, EXPORT_STORED, StoredFunction
 from .capsule import CapsuleModel, State
 from .diagnostics import snapshot
 from .integrate.options import SolveOptions
@@ -44,6 +45,15 @@ from .integrate.solve import Trajectory, solve_with_events
 from .integrate.status import Status, stack_mask
 from .io import check_writable, netcdf
 from .scene import RESUMABLE_CHANGES, Scene
+
+COMPILES_NOTE = (
+    "compiles, compile_time_s and its parts (trace, lower, XLA) count all of this session's run_scene, "
+    "the model's build included: with nothing cached, the eager operations of the model build, the "
+    "snapshot and the segment function (traced into stored exports), and two scalar operations diffrax "
+    "evaluates while tracing (one of them, a bool conversion, is also the status decode's); with the "
+    "stored exports and the compilation cache warm, no tracing of the solve, all of them loaded from the "
+    "cache, less the scalar op only tracing needed; none after the first segment"
+)
 
 
 class Segment(eqx.Module):
@@ -75,8 +85,10 @@ def integrate_segment(model: CapsuleModel, state: State, t0, t1, dt0, options: S
     )
 
 
-_integrate_segment = eqx.filter_jit(integrate_segment)
-_snapshot = eqx.filter_jit(snapshot)
+# the two programs of a run, exported once and stored beside the compilation cache: a later
+# process loads them instead of tracing diffrax's solve (`capjax.cache.StoredFunction`)
+_integrate_segment = StoredFunction(integrate_segment, "capjax.run.integrate_segment")
+_snapshot = StoredFunction(snapshot, "capjax.run.snapshot")
 
 
 def segment_status(seg: Segment) -> Status | None:
@@ -101,35 +113,87 @@ def boundaries(scene: Scene) -> np.ndarray:
     return ts
 
 
-class CompileCounter:
-    """Counts XLA compilations (and their seconds) while active, via jax.monitoring; `cached`
-    of them were loaded from the persistent compilation cache (`capjax.cache`)."""
+def _union(spans: list[tuple[float, float]]) -> float:
+    """Total length of a union of intervals (nested traces are counted once)."""
+    total, end = 0.0, -math.inf
+    for a, b in sorted(spans):
+        if b > end:
+            total += b - max(a, end)
+            end = b
+    return total
 
-    EVENT = "/jax/core/compile/backend_compile_duration"
+
+class CompileCounter:
+    """Counts XLA compilations while active and times everything a compile costs, via
+    jax.monitoring's time spans: tracing Python to a jaxpr or loading a stored export instead
+    (`trace_s`, `capjax.cache.StoredFunction`), lowering to StableHLO (`lower_s`), XLA's compile
+    or the persistent cache's load (`xla_s`). Nested spans (a jit traced inside another's
+    trace) count once; `seconds` is the union of them all. `cached` of the `count`
+    compiles were loaded from the persistent compilation cache; `exports_loaded` programs were
+    read from stored exports (not traced), `exports_stored` written."""
+
+    TRACE = "/jax/core/compile/jaxpr_trace_duration"
+    LOWER = "/jax/core/compile/jaxpr_to_mlir_module_duration"
+    EVENT = XLA = "/jax/core/compile/backend_compile_duration"
     CACHE_HIT = "/jax/compilation_cache/cache_hits"
+    # loading a stored export stands in for tracing: counted with it
+    _PARTS = {TRACE: "trace", LOWER: "lower", XLA: "xla", EXPORT_LOAD_SPAN: "trace"}
 
     def __init__(self):
         self.count = 0
         self.cached = 0
-        self.seconds = 0.0
+        self.exports_loaded = 0
+        self.exports_stored = 0
+        self.spans: dict[str, list[tuple[float, float]]] = {part: [] for part in self._PARTS.values()}
 
-    def _listen(self, event, duration_secs, **kw):
-        if event == self.EVENT:
+    def _span(self, event: str, start_time: float, end_time: float, **kw: str | int) -> None:
+        part = self._PARTS.get(event)
+        if part is not None:
+            self.spans[part].append((start_time, end_time))
+        if event == self.XLA:
             self.count += 1
-            self.seconds += duration_secs
 
-    def _hit(self, event, **kw):
+    def _event(self, event, **kw):
         if event == self.CACHE_HIT:
             self.cached += 1
+        elif event == EXPORT_LOADED:
+            self.exports_loaded += 1
+        elif event == EXPORT_STORED:
+            self.exports_stored += 1
+
+    @property
+    def trace_s(self) -> float:
+        return _union(self.spans["trace"])
+
+    @property
+    def lower_s(self) -> float:
+        return _union(self.spans["lower"])
+
+    @property
+    def xla_s(self) -> float:
+        return _union(self.spans["xla"])
+
+    @property
+    def seconds(self) -> float:
+        """Trace + lower + XLA, overlaps counted once."""
+        return _union([s for spans in self.spans.values() for s in spans])
+
+    def summary(self) -> str:
+        """`12.3 s (trace 9.1, lower 0.8, XLA 2.4; 2 of 4 from the cache, 2 exports loaded)`."""
+        loaded = f", {self.exports_loaded} stored exports loaded" if self.exports_loaded else ""
+        return (
+            f"{self.seconds:.1f} s (trace {self.trace_s:.1f}, lower {self.lower_s:.1f}, XLA {self.xla_s:.1f}; "
+            f"{self.cached} of {self.count} from the cache{loaded})"
+        )
 
     def __enter__(self):
-        jax.monitoring.register_event_duration_secs_listener(self._listen)
-        jax.monitoring.register_event_listener(self._hit)
+        jax.monitoring.register_event_time_span_listener(self._span)
+        jax.monitoring.register_event_listener(self._event)
         return self
 
     def __exit__(self, *exc):
-        jax.monitoring.unregister_event_duration_listener(self._listen)
-        jax.monitoring.unregister_event_listener(self._hit)
+        jax.monitoring.unregister_event_time_span_listener(self._span)
+        jax.monitoring.unregister_event_listener(self._event)
         return False
 
 
@@ -177,11 +241,25 @@ class RunResult:
     state_final: State
     t_final: float
     segments: int  # segments integrated in this session
-    compiles: int  # XLA compilations during the integration loop (this session)
+    compiles: int  # XLA compilations during this session's run_scene (the model's build included)
     compiles_after_first_segment: int
-    wall_time_s: float
-    compile_time_s: float = 0.0
+    wall_time_s: float  # run_scene's wall time (model build and output included), every session of a resumed run
+    compile_time_s: float = 0.0  # trace (or load stored exports) + lower + XLA: `CompileCounter.seconds`
     compiles_cached: int = 0  # of `compiles`, loaded from the persistent compilation cache
+    trace_time_s: float = 0.0
+    lower_time_s: float = 0.0
+    xla_time_s: float = 0.0
+    exports_loaded: int = 0  # programs loaded from stored exports instead of traced
+    run_time_s: float = 0.0  # this session's wall time less its compile time: integrating, diagnosing, writing
+
+    def compile_summary(self) -> str:
+        """`compile 12.3 s (trace 9.1, lower 0.8, XLA 2.4; 2 of 4 from the cache), run 1.4 s`."""
+        loaded = f", {self.exports_loaded} stored exports loaded" if self.exports_loaded else ""
+        return (
+            f"compile {self.compile_time_s:.1f} s (trace {self.trace_time_s:.1f}, lower {self.lower_time_s:.1f}, "
+            f"XLA {self.xla_time_s:.1f}; {self.compiles_cached} of {self.compiles} from the cache{loaded}), "
+            f"run {self.run_time_s:.1f} s"
+        )
 
     @property
     def ok(self) -> bool:
@@ -283,7 +361,36 @@ def run_scene(
     interrupt a run. An exception (or Ctrl-C) marks the file `interrupted` and re-raises.
 
     An existing `out/NAME.nc`, without `resume`, is replaced once the first segment is integrated:
-    a run that fails before that leaves it as it was (`capjax run` refuses it without `--overwrite`)."""
+    a run that fails before that leaves it as it was (`capjax run` refuses it without `--overwrite`).
+
+    `wall_time_s` is the whole call's (model build and output included), `compile_time_s` what
+    tracing, lowering and compiling took of it (`CompileCounter`), `run_time_s` the rest."""
+    with CompileCounter() as cc:
+        return _run_scene(
+            scene,
+            out,
+            cc,
+            time.perf_counter(),
+            progress=progress,
+            resume=resume,
+            on_segment=on_segment,
+            write_every_s=write_every_s,
+            io_fraction=io_fraction,
+        )
+
+
+def _run_scene(
+    scene: Scene,
+    out: str | Path | None,
+    cc: CompileCounter,
+    wall0: float,
+    *,
+    progress: bool,
+    resume: bool,
+    on_segment: Callable[[int, float], None] | None,
+    write_every_s: float,
+    io_fraction: float,
+) -> RunResult:
     path = None if out is None else output_path(scene, out if resume else output_folder(out))
     replacing = path is not None and path.exists() and not resume
     times = boundaries(scene)
@@ -315,7 +422,6 @@ def run_scene(
     stages = options.stages
 
     status, steps, evals, k = Status.running, prev_steps, prev_evals, 0
-    wall0 = time.perf_counter()
     wall = lambda: prev_wall + time.perf_counter() - wall0  # noqa: E731
     t_now = t_start
     last_write, write_cost = -math.inf, 0.0
@@ -339,10 +445,13 @@ def run_scene(
             "segments": prev_segments + k,
             "compiles": cc.count,
             "compile_time_s": cc.seconds,
+            "compile_trace_s": cc.trace_s,
+            "compile_lower_s": cc.lower_s,
+            "compile_xla_s": cc.xla_s,
             "compiles_from_cache": cc.cached,
-            "compiles_note": "XLA compilations during this session's integration loop: the snapshot and the "
-            "segment function (plus two scalar ops diffrax evaluates while tracing) when "
-            "nothing was cached, none after the first segment",
+            "exports_loaded": cc.exports_loaded,
+            "run_time_s": wall() - prev_wall - cc.seconds,
+            "compiles_note": COMPILES_NOTE,
             "wall_time_s": wall(),
             "error_estimate_spectral_tail": float(tail),
             "rtol": scene.run.rtol,
@@ -366,54 +475,52 @@ def run_scene(
         last_write = time.perf_counter()
         write_cost = last_write - t
 
-    cc = CompileCounter()
-    with cc:
-        try:
-            if rec is None:
-                snap0 = _snapshot(model, state, _scalar(0.0))
-                rec = _Record()
-                rec.append(0.0, _host(snap0), _host(state), segment_steps=0, wall_time=wall())
-                flush(force=True)
-            for t1 in todo:
-                dt0 = first_step(rec, t_now, t1)
-                seg = jax.block_until_ready(
-                    _integrate_segment(model, state, _scalar(t_now), _scalar(t1), _scalar(dt0), options)
+    try:
+        if rec is None:
+            snap0 = _snapshot(model, state, _scalar(0.0))
+            rec = _Record()
+            rec.append(0.0, _host(snap0), _host(state), segment_steps=0, wall_time=wall())
+            flush(force=True)
+        for t1 in todo:
+            dt0 = first_step(rec, t_now, t1)
+            seg = jax.block_until_ready(
+                _integrate_segment(model, state, _scalar(t_now), _scalar(t1), _scalar(dt0), options)
+            )
+            k += 1
+            n = int(seg.num_steps)
+            steps += n
+            evals += n * (stages + 1) + 2
+            reason = segment_status(seg)
+            if reason is None and steps >= scene.run.max_steps and t1 < times[-1]:
+                reason = Status.max_steps
+            new = _host(seg.state)
+            t_seg = float(seg.t) if np.isfinite(float(seg.t)) else t_now
+            if np.all(np.isfinite(new.r)) and np.all(np.isfinite(new.y)) and t_seg > t_now:
+                state, t_now = new, t_seg
+                rec.append(
+                    t_now, _host(_snapshot(model, state, _scalar(t_now))), state, segment_steps=n, wall_time=wall()
                 )
-                k += 1
-                n = int(seg.num_steps)
-                steps += n
-                evals += n * (stages + 1) + 2
-                reason = segment_status(seg)
-                if reason is None and steps >= scene.run.max_steps and t1 < times[-1]:
-                    reason = Status.max_steps
-                new = _host(seg.state)
-                t_seg = float(seg.t) if np.isfinite(float(seg.t)) else t_now
-                if np.all(np.isfinite(new.r)) and np.all(np.isfinite(new.y)) and t_seg > t_now:
-                    state, t_now = new, t_seg
-                    rec.append(
-                        t_now, _host(_snapshot(model, state, _scalar(t_now))), state, segment_steps=n, wall_time=wall()
-                    )
-                if k == 1:
-                    first_seg_compiles = cc.count
-                if bar is not None:
-                    bar.update(t_now - bar.n)
-                    bar.set_postfix_str(f"D={rec.column('deformation')[-1]:.4f} steps={steps}")
-                if reason is not None:
-                    status = reason
-                    break
-                flush()
-                if on_segment is not None:
-                    on_segment(k, t_now)
-            else:
-                status = Status.end_time
-        except BaseException:
-            status = Status.interrupted
-            raise
-        finally:
+            if k == 1:
+                first_seg_compiles = cc.count
             if bar is not None:
-                bar.close()
-            if rec is not None and rec.times:
-                flush(force=True)
+                bar.update(t_now - bar.n)
+                bar.set_postfix_str(f"D={rec.column('deformation')[-1]:.4f} steps={steps}")
+            if reason is not None:
+                status = reason
+                break
+            flush()
+            if on_segment is not None:
+                on_segment(k, t_now)
+        else:
+            status = Status.end_time
+    except BaseException:
+        status = Status.interrupted
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+        if rec is not None and rec.times:
+            flush(force=True)
     assert rec is not None  # made before the first segment (or loaded on resume)
     ds = rec.dataset(attrs(), scales)
     return RunResult(
@@ -429,6 +536,11 @@ def run_scene(
         wall(),
         cc.seconds,
         cc.cached,
+        cc.trace_s,
+        cc.lower_s,
+        cc.xla_s,
+        cc.exports_loaded,
+        wall() - prev_wall - cc.seconds,
     )
 
 

@@ -8,20 +8,25 @@ capsule shapes by differentiating through the capjax simulation.
     print(result.summary()); result.to_json()
 
 Time series (the transient after the onset): `series.fit_series(frames, scene, strain_rate)`.
+Many cells as one batch (one compile; optionally on Dask): `fit_many(observations, scene, client=...)`.
 
 Modules: `problems` (the fit problems), `steady` (the steady state and its implicit derivative),
 `derivative` (the derivative methods as objects), `misfit`, `noise`, `uncertainty`, `result`,
-`driver` (the Levenberg–Marquardt driver), `fit` (the steady fit), `series` (the time-series
+`driver` (the Levenberg–Marquardt driver), `fit` (the steady fit), `batch` (many cells), `series` (the time-series
 fit), `conditions`, `design` and `design_check` (stiffness design and its check), `observe` and
 `synthetic` (observations),
-`report` (files of `capjax fit`), `cli` (the `capjax fit` and `capjax design` commands).
+`continuation` (steady branches: damped Newton, pseudo-arclength, stability by symmetry class,
+folds and bifurcations; `capjax sweep --steady`), `report` (files of `capjax fit`),
+`cli` (the `capjax fit` and `capjax design` commands).
 See docs/guide/inverse.md (usage) and docs/method/inverse.md (method).
 """
 
 import capjax as _capjax  # noqa: F401  (enables float64)
 
 # the modules (`fit.fit` is the fitting function), then the public names
+from . import batch as batch
 from . import conditions as conditions
+from . import continuation as continuation
 from . import derivative as derivative
 from . import design as design
 from . import driver as driver
@@ -35,8 +40,20 @@ from . import series as series
 from . import steady as steady
 from . import synthetic as synthetic
 from . import uncertainty as uncertainty
+from .batch import CellResult as CellResult
+from .batch import CellStatus as CellStatus
+from .batch import fit_many as fit_many
 from .conditions import FieldConditions as FieldConditions
 from .conditions import FlowConditions as FlowConditions
+from .continuation import Branch as Branch
+from .continuation import NaturalParameter as NaturalParameter
+from .continuation import NewtonOptions as NewtonOptions
+from .continuation import PseudoArclength as PseudoArclength
+from .continuation import StepControl as StepControl
+from .continuation import damped_newton as damped_newton
+from .continuation import steady_branch as steady_branch
+from .continuation import steady_newton as steady_newton
+from .continuation import steady_sweep as steady_sweep
 from .derivative import AbstractDerivative as AbstractDerivative
 from .derivative import ForwardTrajectory as ForwardTrajectory
 from .derivative import ImplicitSteady as ImplicitSteady

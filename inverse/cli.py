@@ -122,23 +122,163 @@ _START_HELP = "start, e.g. Ca_f=0.02,C=3 (repeat for several starts; the best is
 _OVERWRITE_HELP = "replace the result files of an earlier run in OUT (otherwise they are kept and the run refused)"
 
 
+CONTOUR_SUFFIXES = (".csv", ".txt", ".tsv", ".dat")
+IMAGE_SUFFIXES = (".png", ".tif", ".tiff", ".npy", ".npz")
+BATCH_STEM = "batch"  # OUT/batch_fit.* when more than one input (or a folder) is fitted
+_RESUMABLE = ("converged", "not_converged", "refused", "failed")
+
+
+def _inputs(paths: list[Path]) -> list[Path]:
+    """The files of the command line: files as given, folders replaced by their contour files and
+    images (sorted by name, not recursive); exit 2 for a path that does not exist or an empty folder.
+    A folder named like a contour file (`x.csv/`) is passed on as a file (and refused when read)."""
+    files = []
+    for p in paths:
+        if not p.exists():
+            fail(f"{p}: no such file")
+        if p.is_dir() and p.suffix.lower() not in CONTOUR_SUFFIXES:
+            inside = sorted(
+                q for q in p.iterdir() if q.is_file() and q.suffix.lower() in CONTOUR_SUFFIXES + IMAGE_SUFFIXES
+            )
+            if not inside:
+                fail(
+                    f"{p}: a folder without contour files ({', '.join(CONTOUR_SUFFIXES)}) or images "
+                    f"({', '.join(IMAGE_SUFFIXES)})"
+                )
+            files += inside
+        else:
+            files.append(p)
+    return files
+
+
+class _Cell:
+    """One cell of the command line: its file and frame, and its contour and observation, or the
+    reason it was refused while reading; `warnings` of reading it."""
+
+    def __init__(self, file: Path, frame=None, contour=None, obs=None, reason: str = "", warnings=()):
+        self.file, self.frame, self.contour, self.obs, self.reason = file, frame, contour, obs, reason
+        self.warnings = list(warnings)
+
+    @property
+    def key(self) -> tuple[str, str]:
+        return str(self.file), "" if self.frame is None else str(self.frame)
+
+
+def _read_contour_file(f: Path, units, pixel_size, images: bool):
+    """The contours of a file; among images (which need `--pixel-size`) a file whose columns state
+    a length unit is read without the pixel size (it is the images' one)."""
+    from . import observe
+
+    try:
+        return observe.read_contours(f, units=units, pixel_size=pixel_size)
+    except ValueError as e:
+        # `files._scale_um`'s refusal of a pixel size for a file in a length unit
+        if not images or pixel_size is None or "pixel_size: given, but the units are" not in str(e):
+            raise
+    return observe.read_contours(f, units=units, pixel_size=None)
+
+
+def _read_cells(files, sigma_edge, axis, units, pixel_size, mask: bool) -> list[_Cell]:
+    """Every cell of `files` (contour files: a cell per frame; images: one cell), each with its
+    observation or the reason it was refused (a file that cannot be read is one refused cell)."""
+    import warnings as _warnings
+
+    from . import observe
+
+    try:
+        ax = float(axis)
+    except ValueError:
+        ax = axis
+    cells = []
+    images = any(f.suffix.lower() in IMAGE_SUFFIXES for f in files)
+    for f in files:
+        image = f.suffix.lower() in IMAGE_SUFFIXES
+        try:
+            if image:
+                img = observe.read_image(f)
+                with _warnings.catch_warnings(record=True) as caught:
+                    _warnings.simplefilter("always")
+                    try:
+                        if mask:
+                            contours = [observe.contour_from_mask(img, pixel_size, source=str(f))]
+                        else:
+                            contours = [observe.contour_from_image(img, pixel_size, source=str(f))]
+                    except ValueError as e:
+                        raise ValueError(f"{f}: {e}") from None
+                read_warnings = [str(w.message) for w in caught]
+            else:
+                contours = _read_contour_file(f, units, pixel_size, images)
+                read_warnings = []
+        except ValueError as e:
+            cells.append(_Cell(f, reason=str(e)))
+            continue
+        for k in contours:
+            with _warnings.catch_warnings(record=True) as caught:
+                _warnings.simplefilter("always")
+                try:
+                    obs = observe.meridian_from_contour(k, sigma_edge, axis=ax)
+                except ValueError as e:
+                    cells.append(_Cell(f, k.frame, k, reason=str(e)))
+                    continue
+            ws = read_warnings + [str(w.message) for w in caught]
+            for w in ws:
+                typer.echo(f"warning: {w}", err=True)
+            cells.append(_Cell(f, k.frame, k, obs, warnings=ws))
+    return cells
+
+
+def _earlier(out: Path, stem: str, options: dict, resume: bool) -> dict[tuple[str, str], dict]:
+    """With --resume, the cells of the results file OUT/STEM_fit.json of an interrupted batch by
+    (file, frame); exit 2 if it was made with other options. Without --resume: none."""
+    import json
+
+    from .result import clean_json
+
+    path = out / f"{stem}_fit.json"
+    if not resume or not path.exists():
+        return {}
+    try:
+        d = json.loads(path.read_text(encoding="utf-8"))
+        cells = d["cells"]
+        stored = d["options"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        fail(f"--resume: {path} is not a results file of capjax fit ({type(e).__name__}: {e})")
+    now: dict = clean_json(options)
+    if stored != now:
+        diff = sorted(k for k in set(stored) | set(now) if stored.get(k) != now.get(k))
+        fail(f"--resume: {path} was made with other options ({', '.join(diff)}); resume with the same ones")
+    return {
+        (str(c.get("file")), "" if c.get("frame") is None else str(c.get("frame"))): c
+        for c in cells
+        if c.get("status") in _RESUMABLE and "table_row" in c
+    }
+
+
 def fit(
-    contour_file: Path = typer.Argument(
+    inputs: list[Path] = typer.Argument(
         ...,
-        metavar="CONTOUR.csv",
-        help="side-view contour(s): columns x,y (or frame,time_s,x_px,y_px, ...); "
-        "see docs/guide/inverse.md 'Observations'",
+        metavar="OBS...",
+        help="side-view contour file(s) (columns x,y, or frame,time_s,x_px,y_px, ...: a cell per frame), "
+        "images or masks (.png, .tif, .npy, .npz: one cell each, need --pixel-size), or folders of them; "
+        "see docs/guide/inverse.md 'Observations' and 'Many cells'",
     ),
     sigma_edge: str = typer.Option(
         ..., "--sigma-edge", help="edge noise: standard deviation of the edge position, in um or with a unit ('20 nm')"
     ),
-    out: Path = typer.Option(Path("fit_out"), "--out", "-o", help="output folder: OUT/STEM_fit.{json,csv,png}"),
+    out: Path = typer.Option(
+        Path("fit_out"),
+        "--out",
+        "-o",
+        help="output folder: OUT/STEM_fit.{json,csv,png} for one file, OUT/batch_fit.{json,csv,png} for several "
+        "inputs or a folder",
+    ),
     units: Optional[str] = typer.Option(
         None, "--units", help="length unit of the file's columns, if the file does not state it (um, nm, px)"
     ),
     pixel_size: Optional[str] = typer.Option(
-        None, "--pixel-size", help="pixel size for pixel columns: um per pixel, or with a unit ('65 nm')"
+        None, "--pixel-size", help="pixel size for pixel columns and images: um per pixel, or with a unit ('65 nm')"
     ),
+    mask: bool = typer.Option(False, "--mask", help="the images are binary masks (nonzero inside the cell)"),
     axis: str = typer.Option(
         "major", "--axis", help="symmetry axis: major, minor, or its angle in degrees (the flow direction is best)"
     ),
@@ -157,7 +297,25 @@ def fit(
         None, "--start", metavar="NAME=V,...", help=_START_HELP + "; default the small-deformation estimate"
     ),
     figure: bool = typer.Option(True, "--figure/--no-figure", help="write the observed-vs-fitted figure"),
+    check: bool = typer.Option(
+        True, "--check/--no-check", help="forward check: a plain simulation at each estimate (fitted_D_forward)"
+    ),
     overwrite: bool = typer.Option(False, "--overwrite", help=_OVERWRITE_HELP),
+    resume: bool = typer.Option(
+        False, "--resume", help="continue an interrupted batch: keep the cells already in OUT's results, fit the rest"
+    ),
+    workers: Optional[int] = typer.Option(
+        None, "--workers", help="fit on a local Dask cluster of K worker processes (default: in this process)"
+    ),
+    scheduler: Optional[str] = typer.Option(
+        None, "--scheduler", help="fit on the Dask cluster of this scheduler address (tcp://host:8786)"
+    ),
+    batch_size: int = typer.Option(
+        8, "--batch-size", help="cells per Dask task, and per write of the results (an interruption loses at most one)"
+    ),
+    progress: Optional[bool] = typer.Option(
+        None, "--progress/--no-progress", help="progress bar over the cells on stderr (default: when it is a terminal)"
+    ),
     transient: bool = typer.Option(
         False,
         "--transient/--steady",
@@ -166,15 +324,23 @@ def fit(
         "each frame is a steady shape, fitted on its own",
     ),
 ):
-    """Fit the stiffness (Ca_f, so E_s = mu e a / Ca_f; optionally C) of one cell, or of every
-    frame of a file of many cells, to observed steady side-view contours in extensional flow.
+    """Fit the stiffness (Ca_f, so E_s = mu e a / Ca_f; optionally C) of every cell of the inputs
+    (contour files, a cell per frame; images or masks; folders of them) to observed steady
+    side-view contours in extensional flow, as one batch (one compile for all cells).
 
     Levenberg-Marquardt on the normal distances of the observed meridian to the simulated
     steady shape (exact derivatives by the implicit function theorem). Writes OUT/STEM_fit.json
-    (every result with standard errors, correlation, warnings and units), OUT/STEM_fit.csv (one
-    row per cell, units in the column names) and OUT/STEM_fit.png (observed against fitted
-    contour; the fitted shape from a plain forward simulation); existing ones are refused
-    unless --overwrite. Exit code 3 if a fit did not converge (results still written).
+    (every cell's status, result with standard errors, correlation, warnings and units),
+    OUT/STEM_fit.csv (one row per cell, units in the column names) and OUT/STEM_fit.png (observed
+    against fitted contours; the fitted shape from a plain forward simulation); STEM is the file's
+    stem for one file, `batch` for several inputs or a folder. Existing ones are refused unless
+    --overwrite or --resume. A cell that cannot be read or fitted gets its status in the table
+    and the others go on. Exit code 0 if all cells converged, 3 if any did not converge or
+    failed (results still written), 2 for bad input of the command itself.
+
+    With --workers K (a local Dask cluster) or --scheduler ADDRESS the cells are fitted in chunks
+    of --batch-size on the cluster's workers; results are written as chunks finish, and
+    --resume continues an interrupted batch.
 
     With --transient the frames of the file are one cell's transient after the onset of the flow
     (their times since the onset in the time column) and are fitted together
@@ -185,7 +351,6 @@ def fit(
     --viscosity 1e-3 --strain-rate 100 --out fit_out
     """
     import time
-    import warnings as _warnings
 
     free_names = _parse_free(free)
     starts = [{"C": c, **s} for s in _parse_starts(start)] or [{"C": c}]
@@ -196,30 +361,30 @@ def fit(
         fail("--viscosity and --strain-rate: give both (for E_s and G in uN/m) or neither")
     if transient and strain_rate is None:
         fail("--transient: needs --strain-rate (1/s): it sets the time scale t_H = Ca_f / e of the transient")
-    if not contour_file.exists():
-        fail(f"{contour_file}: no such file")
-    import capjax
-
-    from . import design as dz
-    from . import fit as fit_mod
-    from . import observe, report
+    if overwrite and resume:
+        fail("--overwrite replaces the earlier results and --resume continues them: give one of them")
+    if batch_size < 1:
+        fail(f"--batch-size: must be an integer >= 1, got {batch_size}")
+    from capjax.distributed import check_workers
 
     try:
-        contours = observe.read_contours(contour_file, units=units, pixel_size=pixel_size)
-        try:
-            ax = float(axis)
-        except ValueError:
-            ax = axis
-        with _warnings.catch_warnings(record=True) as caught:
-            _warnings.simplefilter("always")
-            observations = [observe.meridian_from_contour(k, sigma_edge, axis=ax) for k in contours]
+        check_workers(workers, scheduler)
     except ValueError as e:
         fail(str(e))
-    for w in caught:
-        typer.echo(f"warning: {w.message}", err=True)
+    files = _inputs(inputs)
+    single = len(inputs) == 1 and len(files) == 1 and files[0] == inputs[0]
+    if transient and not single:
+        fail("--transient: fits the frames of one contour file; give one file")
+    if pixel_size is None and any(f.suffix.lower() in IMAGE_SUFFIXES for f in files):
+        fail("--pixel-size: needed for the images (um per pixel, or with a unit such as '65 nm')")
+    cells = _read_cells(files, sigma_edge, axis, units, pixel_size, mask)
+    good = [k for k in cells if k.obs is not None]
+    if not good:  # nothing to fit: the command's input is bad
+        fail(cells[0].reason)
     scene = _flow_scene(rest, n, viscosity_ratio, kappa_b)
-    stem = contour_file.stem
-    _output_folder(out, [f"{stem}_fit.{ext}" for ext in ("json", "csv", "png")[: 3 if figure else 2]], overwrite)
+    stem = files[0].stem if single else BATCH_STEM
+    names = [f"{stem}_fit.{ext}" for ext in ("json", "csv", "png")[: 3 if figure else 2]]
+    _output_folder(out, names, overwrite or resume)
     t0 = time.perf_counter()
     options = {
         "sigma_edge": sigma_edge,
@@ -237,10 +402,13 @@ def fit(
         "transient": transient,
     }
     if transient:
+        refused = [k for k in cells if k.obs is None]
+        if refused:
+            fail(refused[0].reason)
         _fit_transient(
-            contour_file,
-            contours,
-            observations,
+            files[0],
+            [k.contour for k in good],
+            [k.obs for k in good],
             scene,
             strain_rate,
             viscosity,
@@ -251,38 +419,129 @@ def fit(
             figure,
             t0,
         )
-    records, rows, cells, ok_all = [], [], [], True
-    for k, (contour, obs) in enumerate(zip(contours, observations)):
-        try:
-            with _warnings.catch_warnings():
-                _warnings.simplefilter("ignore")
-                res = fit_mod.fit(
-                    obs, scene, starts=starts, free=free_names, viscosity=viscosity, strain_rate=strain_rate
-                )
-        except ValueError as e:
-            fail(f"frame {contour.frame}: {e}")
-        theta = [res.values[name] for name in scene.names]
-        check = dz.forward_check(scene, theta) if all(v == v for v in theta) else None
-        frame = contour.frame
-        ok_all &= bool(res.success)
-        records.append(report.cell_record(obs, res, check, frame))
-        rows.append(report.csv_row(obs, res, check, frame))
-        cells.append((contour, obs, res, check))
-        label = f"frame {frame}" if frame is not None else contour_file.name
-        typer.echo(f"[{k + 1}/{len(contours)}] {label}: " + res.summary().replace("\n", "\n  "))
-    payload = {
-        "capjax_version": capjax.__version__,
-        "command": "fit",
-        "contour_file": str(contour_file),
-        "options": options,
-        "n_cells": len(records),
-        "all_converged": ok_all,
-        "wall_s": time.perf_counter() - t0,
-        "cells": records,
-    }
-    title = f"{contour_file.name}\nfit of {', '.join(free_names)} ({rest.value}, N = {n})"
-    _write_fit(out, stem, payload, rows, (lambda: cells) if figure else None, title)
-    raise typer.Exit(EXIT_OK if ok_all else EXIT_NUMERICAL)
+    options = {**options, "units": units, "pixel_size": pixel_size, "mask": mask, "check": check}
+    _fit_batch(
+        files[0] if single else None,
+        files,
+        cells,
+        scene,
+        dict(starts=starts, free=free_names, viscosity=viscosity, strain_rate=strain_rate),
+        options,
+        out,
+        stem,
+        (figure, check, resume, progress),
+        (workers, scheduler, batch_size),
+        t0,
+    )
+
+
+def _fit_batch(single, files, cells, scene, fit_kw, options, out, stem, flags, cluster, t0):
+    """The steady fit of every readable cell as one batch (`inverse.batch.fit_many`), its table
+    written as chunks finish, the summary line and the exit code."""
+    import sys
+    import time
+
+    from tqdm import tqdm
+
+    import capjax
+    from capjax.distributed import client_for
+
+    from . import batch, report
+    from .misfit import padded_size
+
+    figure, check, resume, progress = flags
+    workers, scheduler, batch_size = cluster
+    done = _earlier(out, stem, options, resume)
+    records: list = [None] * len(cells)  # JSON records, in the cells' order
+    for i, k in enumerate(cells):
+        if k.key in done:
+            records[i] = done[k.key]
+        elif k.obs is None:
+            records[i] = report.refused_record(str(k.file), k.frame, k.reason)
+    todo = [i for i, k in enumerate(cells) if records[i] is None]
+    if done:
+        kept = sum(k.key in done for k in cells)
+        typer.echo(f"resume: {kept} of {len(cells)} cells already in {out / f'{stem}_fit.json'}")
+    pad = max(padded_size(k.obs.n_points) for k in cells if k.obs is not None)  # of all cells: one compile
+    figure_cells = []
+    title = f"{single.name if single else f'{len(cells)} cells'}\nfit of {', '.join(fit_kw['free'])}"
+    title += f" ({options['rest']}, N = {options['n']})"
+    show = sys.stderr.isatty() if progress is None else progress
+    bar = tqdm(total=len(todo), file=sys.stderr, disable=not show, unit="cell", desc="fit")
+    state = {"since_write": 0, "fitted": 0}
+
+    def payload():
+        statuses = [r["status"] for r in records if r is not None]
+        p = {
+            "capjax_version": capjax.__version__,
+            "command": "fit",
+            **({"contour_file": str(single)} if single else {"inputs": [str(f) for f in files]}),
+            "options": options,
+            "n_cells": len(cells),
+            "n_done": len(statuses),
+            "all_converged": len(statuses) == len(cells) and all(s == "converged" for s in statuses),
+            "counts": {s.value: statuses.count(s.value) for s in batch.CellStatus},
+            "wall_s": time.perf_counter() - t0,
+            "cells": [r for r in records if r is not None],
+        }
+        return p
+
+    def write():
+        report.write_json(out / f"{stem}_fit.json", payload())
+        report.write_csv(out / f"{stem}_fit.csv", [r["table_row"] for r in records if r is not None])
+        state["since_write"] = 0
+
+    def on_result(cell):
+        i = todo[cell.index]
+        k = cells[i]
+        cell.frame = k.frame
+        records[i] = report.batch_record(str(k.file), k.obs, cell)
+        if cell.result is not None and len(figure_cells) < 16:
+            figure_cells.append((k.contour, k.obs, cell.result, cell.check))
+        label = f"{k.file.name}" + (f" frame {k.frame}" if k.frame is not None else "")
+        state["fitted"] += 1
+        line = f"[{len(cells) - len(todo) + state['fitted']}/{len(cells)}] {label}: "
+        line += cell.summary().replace("\n", "\n  ")
+        if show:
+            tqdm.write(line, file=sys.stdout)  # above the bar
+        else:
+            typer.echo(line)
+        bar.update(1)
+        state["since_write"] += 1
+        if state["since_write"] >= batch_size:
+            write()
+
+    try:
+        with client_for(*((workers, scheduler) if todo else (None, None))) as client:
+            batch.fit_many(
+                [cells[i].obs for i in todo],
+                scene,
+                client=client,
+                batch_size=batch_size,
+                check=check,
+                pad_to=pad,
+                on_result=on_result,
+                **fit_kw,
+            )
+    except KeyboardInterrupt:
+        bar.close()
+        write()
+        typer.echo(
+            f"interrupted; the cells so far are in {out / f'{stem}_fit.json'} (continue with --resume)", err=True
+        )
+        raise typer.Exit(EXIT_INTERRUPTED) from None
+    except ValueError as e:  # the cluster (client_for), or the batch's own arguments
+        bar.close()
+        fail(str(e))
+    bar.close()
+    write()
+    if figure and figure_cells:
+        typer.echo(f"wrote {report.fit_figure(out / f'{stem}_fit.png', figure_cells, title=title)}")
+    for ext in ("json", "csv"):
+        typer.echo(f"wrote {out / f'{stem}_fit.{ext}'}")
+    statuses = [r["status"] for r in records]
+    typer.echo(batch.summary_line(statuses))
+    raise typer.Exit(EXIT_OK if all(s == "converged" for s in statuses) else EXIT_NUMERICAL)
 
 
 def _write_fit(out: Path, stem: str, payload: dict, rows: list, cells, title: str):
@@ -476,4 +735,4 @@ def design(
 
 # last: `capjax.cli` loads this module (its entry point) at its own import, so it must find
 # `register` and the commands already defined whichever of the two is imported first
-from capjax.cli import EXIT_NUMERICAL, EXIT_OK, fail  # noqa: E402
+from capjax.cli import EXIT_INTERRUPTED, EXIT_NUMERICAL, EXIT_OK, fail  # noqa: E402

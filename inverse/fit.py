@@ -97,6 +97,7 @@ def fit(
     correlated_noise: bool = False,
     restarts: int = 3,
     continuation: bool = True,
+    pad_to: int | None = None,
 ) -> FitResult:
     """Levenberg–Marquardt fit of the steady shape of `scene` to `obs`.
 
@@ -119,12 +120,14 @@ def fit(
       trajectory; every trial step of LM then starts Newton from the last accepted steady
       state (`steady_state(warm=...)`), falling back to the trajectory where Newton fails.
       The warm state follows LM's accepted iterate, step by step (`lm_runner(follow=...)`).
-      The estimate's steady state is checked for stability (`steady_growth_rate`)."""
+      The estimate's steady state is checked for stability (`steady_growth_rate`).
+    - `pad_to`: pad the observed points to this many (at least their count) instead of their
+      bucket `misfit.padded_size`; cells padded alike share one compiled solve (`inverse.batch`)."""
     method = checked_derivative(method)
     names = scene.names
     free, starts = checked_starts(names, free, starts, small_deformation_start(obs, scene))
     idx = tuple(names.index(k) for k in free)
-    data = _misfit.ObservedPoints.of(obs, pad=True)
+    data = _misfit.ObservedPoints.of(obs, pad=True, size=pad_to)
     m_obs = int(np.asarray(obs.r).size)
 
     t0 = time.perf_counter()
@@ -143,7 +146,9 @@ def fit(
         args_of,
         restarts=restarts,
         ok_of=lambda st: st.ok,
-        trim=lambda rho, jac: (rho[:m_obs], jac[:m_obs]),  # drop the padding (zero rows)
+        # drop the padding (zero rows), on the host: an eager slice of a jax array would compile
+        # once per point count, so every cell of a batch would compile a few small programs
+        trim=lambda rho, jac: (np.asarray(rho)[:m_obs], np.asarray(jac)[:m_obs]),
         update=_restart_warm if warm_start else None,
     )
     tried = [

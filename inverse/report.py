@@ -1,12 +1,17 @@
 """Writing fit results of one or many cells: JSON (everything, with units), CSV (one row per
-cell, units in the column names) and a figure of observed against fitted contours
-(used by `capjax fit`; matplotlib with the Agg backend)."""
+cell, units in the column names, the cell's status) and a figure of observed against fitted
+contours (used by `capjax fit`; matplotlib with the Agg backend). Files are written atomically
+(a temporary file in the same folder, then renamed), so an interrupted batch leaves the last
+complete table, never half of one."""
 
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
+import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -36,14 +41,14 @@ CSV_COLUMNS = (
     "lm_steps",
     "wall_s",
     "warnings",
+    "status",
+    "message",
 )
 
 
-def cell_record(obs, result, check=None, frame=None) -> dict:
-    """One cell's JSON record: the `FitResult` (values, standard errors, correlation, units,
-    warnings), the observation's geometry and, if given, the forward check of the fitted shape."""
-    d = result.to_dict()
-    d["observation"] = {
+def observation_record(obs, frame=None) -> dict:
+    """The observation's geometry, with units (a cell's `observation` entry)."""
+    return {
         "source": obs.source,
         "frame": frame,
         "time_s": obs.time_s,
@@ -63,11 +68,55 @@ def cell_record(obs, result, check=None, frame=None) -> dict:
             "time_s": "s",
         },
     }
+
+
+def cell_record(obs, result, check=None, frame=None) -> dict:
+    """One cell's JSON record: the `FitResult` (values, standard errors, correlation, units,
+    warnings), the observation's geometry and, if given, the forward check of the fitted shape."""
+    d = result.to_dict()
+    d["observation"] = observation_record(obs, frame)
     d["forward_check"] = None if check is None else check.to_dict()
     return d
 
 
-def csv_row(obs, result, check=None, frame=None) -> dict:
+def batch_record(file: str, obs, cell) -> dict:
+    """The JSON record of a cell of a batch (`inverse.batch.CellResult`): its file, frame, status,
+    message and warnings, the `cell_record` where the fit ran (else the observation's geometry),
+    and its row of the results table (`table_row`, what `--resume` reads back)."""
+    status, res = cell.status.value, cell.result
+    where = {"file": file, "frame": cell.frame, "status": status, "message": cell.message, "warnings": cell.warnings}
+    if res is None:
+        row = {**_blank_row(file, cell.frame, status, cell.message), **_observed(obs)}
+        return {**where, "observation": observation_record(obs, cell.frame), "table_row": row}
+    rec = cell_record(obs, res, cell.check, cell.frame)
+    row = csv_row(obs, res, cell.check, cell.frame, status=status, warnings=cell.warnings)
+    return {**where, **{k: v for k, v in rec.items() if k != "warnings"}, "table_row": row}
+
+
+def refused_record(file: str, frame, reason: str) -> dict:
+    """The JSON record of a cell refused before its fit (unreadable file or image, refused contour)."""
+    row = _blank_row(file, frame, "refused", reason)
+    return {"file": file, "frame": frame, "status": "refused", "message": reason, "warnings": [], "table_row": row}
+
+
+def _blank_row(source: str, frame, status: str, message: str) -> dict:
+    row: dict = dict.fromkeys(CSV_COLUMNS, "")
+    row.update(source=source, frame="" if frame is None else frame, status=status, message=message)
+    return row
+
+
+def _observed(obs) -> dict:
+    return {
+        "time_s": "" if obs.time_s is None else obs.time_s,
+        "n_points": obs.n_points,
+        "radius_um": obs.radius_um,
+        "observed_D": obs.deformation(),
+    }
+
+
+def csv_row(obs, result, check=None, frame=None, *, status: str | None = None, warnings=None) -> dict:
+    """A cell's row of the results table (`CSV_COLUMNS`); `status` defaults to converged or
+    not_converged (`result.success`), `warnings` to the fit's."""
     v, se, ph = result.values, result.rel_stderr, result.physical
 
     def phys(k, field):
@@ -96,24 +145,38 @@ def csv_row(obs, result, check=None, frame=None) -> dict:
         "success": result.success,
         "lm_steps": result.n_steps,
         "wall_s": result.wall_s,
-        "warnings": "; ".join(result.warnings),
+        "warnings": "; ".join(result.warnings if warnings is None else warnings),
+        "status": status or ("converged" if result.success else "not_converged"),
+        "message": result.message,
     }
 
 
-def write_json(path, payload: dict) -> Path:
+def write_atomic(path, text: str) -> Path:
+    """Write `text` to `path` through a temporary file in the same folder and a rename: a reader
+    (or an interruption) sees the old file or the new one, never part of one."""
     path = Path(path)
-    path.write_text(json.dumps(clean_json(payload), indent=2) + "\n", encoding="utf-8")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
     return path
+
+
+def write_json(path, payload: dict) -> Path:
+    return write_atomic(path, json.dumps(clean_json(payload), indent=2) + "\n")
 
 
 def write_csv(path, rows: list[dict]) -> Path:
-    path = Path(path)
-    with path.open("w", newline="", encoding="utf-8") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(CSV_COLUMNS))
-        w.writeheader()
-        for row in rows:
-            w.writerow({k: ("" if isinstance(x, float) and not math.isfinite(x) else x) for k, x in row.items()})
-    return path
+    fh = io.StringIO(newline="")
+    w = csv.DictWriter(fh, fieldnames=list(CSV_COLUMNS))
+    w.writeheader()
+    for row in rows:
+        w.writerow({k: ("" if isinstance(x, float) and not math.isfinite(x) else x) for k, x in row.items()})
+    return write_atomic(path, fh.getvalue())
 
 
 def contour_in_axis_frame(contour, obs) -> tuple[np.ndarray, np.ndarray]:

@@ -17,7 +17,11 @@ kernels); the derivative in theta is exact (`jax.jvp`).
 Continuation (`warm=WarmStart(...)`, what `fit` uses): Newton starts from a nearby steady
 state instead of after a trajectory (about 1/20 of the cost), the trajectory being the
 fallback; `steady_growth_rate` checks that the branch followed is stable (an under-resolved
-discretisation can have spurious growing modes: the paper's RBC at N = 24).
+discretisation can have spurious growing modes: the paper's RBC at N = 24). With
+`fallback=False` the trajectory is neither run nor compiled (Newton from the warm state only).
+This Newton is undamped (what the fit's derivative is built on); `inverse.continuation` has the
+damped Newton (`damped_newton`, `steady_newton`) and continuation along a parameter with the
+stability by symmetry class, built on `SpectralGauge`, `volume_border` and `central_jacobian`.
 
 `trajectory_steady(scene, theta, adjoint)` is the alternative: differentiate through the diffrax
 trajectory itself (`inverse.derivative` chooses between them).
@@ -176,7 +180,7 @@ def _steady_problem(scene: AbstractFitProblem, x0: State):
     return gauge, rate, vol
 
 
-def _central_jacobian(f, c, h):
+def central_jacobian(f, c, h):
     r"""$\partial f/\partial c$ by central differences, all $2m$ evaluations in one `vmap`.
 
     Exact-derivative Jacobians (`jax.jacfwd`) of the boundary-integral vector field cost
@@ -189,6 +193,20 @@ def _central_jacobian(f, c, h):
     e = h * jnp.eye(m, dtype=c.dtype)
     fs = jax.vmap(f)(jnp.concatenate([c[None, :] + e, c[None, :] - e, c[None, :]]))
     return ((fs[:m] - fs[m : 2 * m]) / (2.0 * h)).T, fs[-1]
+
+
+_central_jacobian = central_jacobian  # the name this module used before it was public
+
+
+def volume_border(scene: AbstractFitProblem, gauge: SpectralGauge, charge=None) -> jax.Array:
+    r"""The border $\hat{\mathbf w}$ of the steady problem: the volume gradient in the unknowns of
+    `gauge` at the scene's *rest* shape, normalised. Theta-independent, so the bordered root is a
+    smooth function of theta; by volume conservation it is the left null vector of the steady
+    Jacobian up to the filtered modes (`SpectralGauge`). `charge`: the charge state appended to
+    the unknowns (None without one)."""
+    rest = State(r=scene.base_model.rest.r, y=scene.base_model.rest.y, charge=charge)
+    w = jax.grad(lambda c: volume(geometry(*(lambda x: (x.r, x.y))(gauge.state(c, rest)))))(gauge.unknowns(rest))
+    return w / jnp.linalg.norm(w)
 
 
 def _newton(theta, x0: State, scene: AbstractFitProblem):
@@ -204,14 +222,12 @@ def _newton(theta, x0: State, scene: AbstractFitProblem):
     gauge, rate, vol = _steady_problem(scene, x0)
     c0 = gauge.unknowns(x0)
     m = c0.size
-    rest = State(r=scene.base_model.rest.r, y=scene.base_model.rest.y, charge=x0.charge)
-    w = jax.grad(lambda c: volume(geometry(*(lambda x: (x.r, x.y))(gauge.state(c, rest)))))(gauge.unknowns(rest))
-    w = w / jnp.linalg.norm(w)
+    w = volume_border(scene, gauge, x0.charge)
     s1 = 1.0
 
     def body(carry):
         i, c, _, _ = carry
-        jr, f = _central_jacobian(lambda cc: rate(cc, theta), c, scene.jacobian_step)
+        jr, f = central_jacobian(lambda cc: rate(cc, theta), c, scene.jacobian_step)
         v, dv = jax.value_and_grad(vol)(c)
         jb = jr + s1 * jnp.outer(w, dv)
         dc = jnp.linalg.solve(jb, -(f + s1 * v * w))
@@ -281,14 +297,27 @@ def _finite(state: State) -> jax.Array:
     return jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in jax.tree.leaves(state)]))
 
 
-def implicit_steady(scene: AbstractFitProblem, theta, warm: WarmStart | None = None) -> Steady:
+def implicit_steady(
+    scene: AbstractFitProblem, theta, warm: WarmStart | None = None, *, fallback: bool = True
+) -> Steady:
     """The Newton-polished steady state, differentiable in `theta` by the implicit function theorem.
 
     `warm`: a steady state at nearby parameters. Newton starts from it (continuation: about
     1/20 of a trajectory's cost) and the trajectory from the rest shape is run only where
     Newton does not converge. Continuation follows the branch of the warm state;
-    `steady_growth_rate` tells whether that branch is stable."""
+    `steady_growth_rate` tells whether that branch is stable.
+
+    `fallback=False` (with `warm`): Newton from the warm state only; the trajectory is neither
+    run nor compiled (a fraction of the compile time), and a Newton that does not converge, or
+    an invalid warm state, gives `ok = False` (`num_steps` = 0). A damped Newton for warm
+    starts far from the root is `inverse.continuation.steady_newton`."""
     theta = jnp.asarray(theta, dtype=jnp.float64)
+    if warm is not None and not fallback:
+        state, info = jax.lax.cond(warm.valid, functools.partial(_polish, scene), _no_polish, warm.state, theta)
+        newton_update, res = jax.lax.stop_gradient(info[0]), jax.lax.stop_gradient(info[1])
+        ok = warm.valid & (newton_update < scene.root_tol) & _finite(state)
+        zero_t, zero_n = jnp.asarray(0.0, jnp.float64), jnp.asarray(0, jnp.int64)
+        return _checked(state, ok, zero_t, zero_n, res, newton_update)
     if warm is None:
         state, info, reached, t_final, num_steps = _polished_trajectory(scene, theta)
     else:
@@ -332,7 +361,7 @@ def steady_jacobian(scene: AbstractFitProblem, theta, state: State):
     """The Jacobian of the steady problem at `state` in the unknowns of `SpectralGauge`."""
     _, rate, _ = _steady_problem(scene, state)
     gauge = SpectralGauge.create(scene.n, scene.base_model.filter_velocity, scene.freeze)
-    return _central_jacobian(lambda c: rate(c, theta), gauge.unknowns(state), scene.jacobian_step)[0]
+    return central_jacobian(lambda c: rate(c, theta), gauge.unknowns(state), scene.jacobian_step)[0]
 
 
 def steady_growth_rate(scene: AbstractFitProblem, theta, state: State) -> float:
@@ -349,6 +378,8 @@ def steady_growth_rate(scene: AbstractFitProblem, theta, state: State) -> float:
 
 __all__ = [
     "SpectralGauge",
+    "central_jacobian",
+    "volume_border",
     "Steady",
     "UNSTABLE_RATE",
     "WarmStart",

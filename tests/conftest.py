@@ -34,6 +34,8 @@ def central_gradient(f, p, *args, h: float = 1e-4):
 
 def pytest_collection_modifyitems(config, items):
     """The longest files first (the notebooks run in subprocesses for minutes), so that with
-    `-n 2 --dist loadfile` no worker is left with one of them at the end."""
+    `-n 2 --dist loadscope` no worker is left with one of them at the end. loadscope keeps a file's
+    tests on one worker (its module fixtures and compiled functions are shared), except that each
+    test class is a scope of its own: the notebooks are one class each (tests/test_notebooks.py)."""
     first = ("test_notebooks.py", "test_small_deformation.py")
     items.sort(key=lambda item: next((i for i, f in enumerate(first) if item.path.name == f), len(first)))

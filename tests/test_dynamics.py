@@ -1,5 +1,6 @@
 """Time integration: conservation, failure events, batching and gradients."""
 
+import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -71,20 +72,19 @@ def test_fixed_step_euler_baseline_agrees():
     assert abs(d_e - d_t) < 3e-3 * abs(d_t)
 
 
-def test_gradient_of_deformation_matches_central_differences():
-    # D at t = 40 (steady to ~1e-5 at Ca_f = 0.02) as a function of (Ca_f, C);
-    # central differences with h = 1e-4 relative have truncation ~1e-8 and the
-    # solve at rtol 1e-10 adds noise ~1e-10 / h = 1e-6 relative: assert 1e-4.
+def _check_gradient_of_deformation(n: int, t1: float, adjoint, differentiate):
+    """The derivative of D(t1) in (Ca_f, C) = (0.02, 2) by `differentiate` (jax.jacfwd or jax.grad)
+    through `adjoint`, against central differences with h = 1e-4 relative: truncation ~1e-8, solver
+    noise at rtol 1e-10 ~1e-10 / h = 1e-6 relative: assert 1e-4."""
+
     def d_of(params):
         ca, c = params
-        model = _model(12, ca, C=c)
-        traj = simulate(
-            model, 40.0, None, options=SolveOptions(steady_tol=None, rtol=1e-10, atol=1e-12, max_steps=4000)
-        )
+        options = SolveOptions(steady_tol=None, rtol=1e-10, atol=1e-12, max_steps=4000)
+        traj = simulate(_model(n, ca, C=c), t1, None, options=options, adjoint=adjoint)
         return capjax.deformation(traj.state_final.r, traj.state_final.y)
 
     p = jnp.array([0.02, 2.0])
-    grad = jax.jit(jax.grad(d_of))(p)
+    grad = jax.jit(differentiate(d_of))(p)
     f = jax.jit(d_of)
     for k in range(2):
         h = 1e-4 * p[k]
@@ -92,6 +92,17 @@ def test_gradient_of_deformation_matches_central_differences():
         fd = (f(p + e) - f(p - e)) / (2 * h)
         assert np.isfinite(float(grad[k]))
         assert abs(float(grad[k] - fd)) < 1e-4 * abs(float(fd)), (k, float(grad[k]), float(fd))
+
+
+def test_forward_mode_gradient_of_deformation_matches_central_differences():
+    # the fits' mode: jax.jacfwd through diffrax.ForwardMode, N = 8, t = 10
+    _check_gradient_of_deformation(8, 10.0, diffrax.ForwardMode(), jax.jacfwd)
+
+
+@pytest.mark.slow  # minutes of compiling the reverse pass; the default suite checks forward mode (above)
+def test_gradient_of_deformation_matches_central_differences():
+    # reverse mode (RecursiveCheckpointAdjoint) at N = 12, t = 40 (steady to ~1e-5 at Ca_f = 0.02)
+    _check_gradient_of_deformation(12, 40.0, None, jax.grad)
 
 
 def test_bad_run_controls_are_named():

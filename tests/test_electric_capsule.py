@@ -20,18 +20,20 @@ from capjax.scene import Scene
 
 
 def _model(ca_e, sigma_r, n=12, capacitance=50.0, **field):
+    # Ca_e and sigma_r as arrays: traced, so one compiled solve serves every value
     r, y = capjax.sphere(n)
+    ca_e, sigma_r = jnp.asarray(ca_e, dtype=jnp.float64), jnp.asarray(sigma_r, dtype=jnp.float64)
     ef = ElectricField(ca_e, MembraneElectrics(sigma_r, capacitance, 1.0, 0.0), **field)
     return capjax.CapsuleModel.create(r, y, capjax.Skalak.from_young(1.0, 1.0), electric=ef)
 
 
-def _steady(model, t1=300.0):
-    traj = eqx.filter_jit(simulate)(
-        model,
-        t1,
-        None,
-        options=SolveOptions(rtol=1e-8, atol=1e-10, steady_tol=1e-4 * float(model.electric.capillary), max_steps=50000),
-    )
+_simulate = eqx.filter_jit(simulate)
+
+
+def _steady(model, t1=300.0, steady_tol=None):
+    """The steady state, stopped at max|rate| < `steady_tol` (default 1e-4 Ca_e)."""
+    tol = 1e-4 * float(model.electric.capillary) if steady_tol is None else steady_tol
+    traj = _simulate(model, t1, None, options=SolveOptions(rtol=1e-8, atol=1e-10, steady_tol=tol, max_steps=50000))
     assert traj.status() == "steady_state", traj.diagnosis()
     return traj
 
@@ -41,13 +43,18 @@ def test_dc_steady_deformation_against_small_deformation_theory_for_any_sigma_r(
     slopes = {}
     for sigma_r in (0.1, 10.0):
         d = [
-            float(capjax.deformation(*(lambda s: (s.r, s.y))(_steady(_model(ca, sigma_r, periodic=True)).state_final)))
+            float(
+                capjax.deformation(
+                    *(lambda s: (s.r, s.y))(_steady(_model(ca, sigma_r, periodic=True), steady_tol=1e-6).state_final)
+                )
+            )
             for ca in (0.01, 0.02)
         ]
         slopes[sigma_r] = 2 * d[0] / 0.01 - d[1] / 0.02  # Richardson: removes the O(Ca_e^2) term
     expected = theory.capsule_dc_steady_deformation_slope(0.5)  # Skalak C = 1: nu = 1/2
-    # spectral error at N = 12 on a near-sphere ~1e-8; steady tolerance 1e-4 Ca_e on a rate ~0.1:
-    # ~1e-3 relative in D; the O(Ca_e^3) remainder after extrapolation ~ (D ~ 0.015)^2: allow 1 %
+    # spectral error at N = 12 on a near-sphere ~1e-8; steady tolerance 1e-6 (<= 1e-4 Ca_e; one value, so one
+    # compile serves all four runs) on a rate ~0.1: ~1e-3 relative in D; the O(Ca_e^3) remainder after
+    # extrapolation ~ (D ~ 0.015)^2: allow 1 %
     for s in slopes.values():
         assert abs(s / expected - 1) < 1e-2, (slopes, expected)
     # the screened sphere's steady state does not depend on sigma_r (paper, conclusions)

@@ -147,8 +147,7 @@ CHECKS = {
 }
 
 
-@pytest.mark.parametrize("nb", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
-def test_notebook_runs_and_produces_its_results(nb: Path, tmp_path: Path):
+def check_notebook(nb: Path, tmp_path: Path):
     out = tmp_path / "out"
     proc = _run(nb, out)
     tail = f"\n--- stdout ---\n{proc.stdout[-4000:]}\n--- stderr ---\n{proc.stderr[-4000:]}"
@@ -169,3 +168,20 @@ def test_notebook_runs_and_produces_its_results(nb: Path, tmp_path: Path):
         assert not missing, f"missing figures {missing}{tail}"
         assert res is not None, f"{nb.stem}.json not written{tail}"
         check(res, proc.stdout, out)
+
+
+def _notebook_class(nb: Path) -> type:
+    """A test class of its own per notebook: `--dist loadscope` gives each class to one worker, so the
+    notebooks (minutes each) run side by side instead of one after another on a single worker."""
+
+    def test_runs_and_produces_its_results(self, tmp_path: Path):
+        check_notebook(nb, tmp_path)
+
+    return type(
+        f"TestNotebook_{nb.stem}", (), {"test_runs_and_produces_its_results": test_runs_and_produces_its_results}
+    )
+
+
+# the longest first (measured: fit_shear_modulus ~3x forward_paper_figures ~1.5x design_stiffness)
+for _nb in sorted(NOTEBOOKS, key=lambda p: (p.stem != "fit_shear_modulus", p.stem != "forward_paper_figures")):
+    globals()[f"TestNotebook_{_nb.stem}"] = _notebook_class(_nb)

@@ -76,3 +76,24 @@ def test_single_layer_converges_spectrally_on_discocyte():
     # spectral: each doubling gains far more than the 2^2 = 4 of a second-order method
     assert errs[1] < errs[0] / 20 and errs[2] < errs[1] / 20, errs
     assert errs[2] < 1e-7, errs
+
+
+def test_single_layer_velocity_is_compiled_once_per_n_and_equals_the_eager_path():
+    # issue 14: the public function compiled (one program per N) and its plan built once
+    from capjax.run import CompileCounter
+
+    r, y = shapes.evans_fung(12)
+    f = jnp.stack([jnp.sin(jnp.pi * jnp.arange(13) / 12), jnp.cos(jnp.pi * jnp.arange(13) / 12)], -1)
+    eager = stokes.single_layer_velocity_eager(r, y, f, viscosity=2.0)
+    first = stokes.single_layer_velocity(r, y, f, viscosity=2.0)
+    # XLA fuses the compiled form's products and sums differently: rounding only (measured 3e-17
+    # against velocities of order 0.05, i.e. below 1e-15 relative)
+    np.testing.assert_allclose(first, eager, rtol=0, atol=1e-15 * float(jnp.abs(eager).max()))
+    plan, f3 = quadrature.build_plan(12), 3.0 * f
+    with CompileCounter() as cc:
+        again = stokes.single_layer_velocity(r, y, f3, viscosity=1.5)  # other values, same N
+    assert cc.count == 0  # neither a compile nor a new plan (a plan's numpy build compiles 3 ops)
+    assert quadrature.build_plan(12) is plan  # kept, keyed by N and the rule
+    assert quadrature.build_plan(12, quadrature.QuadratureRule(grading=4)) is not plan
+    # linear in f / viscosity: (3 / 1.5) / (1 / 2) = 4 times the first, to rounding
+    np.testing.assert_allclose(again, 4.0 * first, rtol=0, atol=1e-14 * float(jnp.abs(first).max()))

@@ -190,8 +190,13 @@ def membrane_fields(
     r = jnp.asarray(r, dtype=jnp.float64)
     y = jnp.asarray(y, dtype=jnp.float64)
     plan = build_plan(r.shape[0] - 1) if plan is None else plan
-    ops = laplace_operators(plan, geometry(r, y))
-    return membrane_fields_from_operators(ops, jnp.asarray(vm, dtype=jnp.float64), sigma_r, e0)
+    # compiled once per N and kind of sigma_r/e0 (a first eager call at N = 32 compiles ~100 small ops)
+    return _membrane_fields(r, y, jnp.asarray(vm, dtype=jnp.float64), sigma_r, e0, plan)
+
+
+@eqx.filter_jit
+def _membrane_fields(r, y, vm, sigma_r, e0, plan: QuadraturePlan) -> MembraneFields:
+    return membrane_fields_from_operators(laplace_operators(plan, geometry(r, y)), vm, sigma_r, e0)
 
 
 def operators_for(r, y, plan: QuadraturePlan | None = None) -> LaplaceOperators:
@@ -199,6 +204,11 @@ def operators_for(r, y, plan: QuadraturePlan | None = None) -> LaplaceOperators:
     r = jnp.asarray(r, dtype=jnp.float64)
     y = jnp.asarray(y, dtype=jnp.float64)
     plan = build_plan(r.shape[0] - 1) if plan is None else plan
+    return _operators(plan, r, y)
+
+
+@eqx.filter_jit
+def _operators(plan: QuadraturePlan, r, y) -> LaplaceOperators:
     return laplace_operators(plan, geometry(r, y))
 
 

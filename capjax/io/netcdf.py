@@ -22,7 +22,9 @@ import gc
 import json
 import os
 import sys
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import xarray as xr
@@ -131,31 +133,45 @@ def _json_safe(v):
     return v
 
 
+def _time_variables(
+    columns: Mapping[str, np.ndarray], lead: tuple[str, ...], t: np.ndarray, scales, time_unit: str
+) -> tuple[dict, int | None]:
+    """The variables of per-time `columns` of shape `lead + (time, ...)`: dims by shape (`node`
+    where the trailing length is the nodes'), attributes from `VARIABLES`; and the node count."""
+    k = len(lead)
+    n1 = np.asarray(columns["r"]).shape[k + 1] if "r" in columns else None
+    data = {}
+    for name, a in columns.items():
+        a = np.asarray(a)
+        if a.shape[k : k + 1] != t.shape:
+            raise ValueError(f"column {name!r}: dimension {k} {a.shape[k : k + 1]} is not time {t.shape}")
+        if a.ndim == k + 1:
+            dims = (*lead, "time")
+        elif a.ndim == k + 2 and a.shape[k + 1] == n1:
+            dims = (*lead, "time", "node")
+        else:
+            dims = (*lead, "time") + tuple(f"{name}_dim{i}" for i in range(k + 1, a.ndim))
+        data[name] = (dims, a, var_attrs(name, scales, time_unit))
+    return data, n1
+
+
+def _node_coordinate(n1: int) -> tuple:
+    return (
+        "node",
+        np.pi * np.arange(n1) / (n1 - 1),
+        {"long_name": "material coordinate theta = pi j / N of the nodes", "units": "rad"},
+    )
+
+
 def from_columns(
     times, columns: dict[str, np.ndarray], attrs: dict, scales: dict | None = None, time_unit: str = "t_H"
 ) -> xr.Dataset:
     """Dataset from per-time columns: dims by shape, attributes from `VARIABLES`."""
     t = np.asarray(times, dtype=np.float64)
-    n1 = np.asarray(columns["r"]).shape[1] if "r" in columns else None
-    data = {}
-    for name, a in columns.items():
-        a = np.asarray(a)
-        if a.shape[:1] != t.shape:
-            raise ValueError(f"column {name!r}: leading dimension {a.shape[:1]} is not time {t.shape}")
-        if a.ndim == 1:
-            dims = ("time",)
-        elif a.ndim == 2 and a.shape[1] == n1:
-            dims = ("time", "node")
-        else:
-            dims = ("time",) + tuple(f"{name}_dim{i}" for i in range(1, a.ndim))
-        data[name] = (dims, a, var_attrs(name, scales, time_unit))
+    data, n1 = _time_variables(columns, (), t, scales, time_unit)
     coords = {"time": ("time", t, var_attrs("time", scales, time_unit))}
     if n1 is not None:
-        coords["theta"] = (
-            "node",
-            np.pi * np.arange(n1) / (n1 - 1),
-            {"long_name": "material coordinate theta = pi j / N of the nodes", "units": "rad"},
-        )
+        coords["theta"] = _node_coordinate(n1)
     ds = xr.Dataset(data, coords=coords)
     ds.attrs.update({k: _json_safe(v) for k, v in attrs.items()})
     ds.encoding["unlimited_dims"] = {"time"}
@@ -267,3 +283,36 @@ def scene_of(ds: xr.Dataset) -> dict:
         return json.loads(ds.attrs["scene"])
     except (KeyError, TypeError, ValueError):
         raise ValueError("no readable `scene` attribute (not written by capjax?)") from None
+
+
+def from_case_columns(
+    case_coords: Mapping[str, Any],
+    times,
+    columns: Mapping[str, np.ndarray],
+    case_vars: Mapping[str, Any],
+    attrs: dict,
+    scales: dict | None = None,
+    time_unit: str = "t_H",
+) -> xr.Dataset:
+    """Dataset of a batch of runs (a sweep): `columns` are per-case, per-time arrays `(case, time, ...)`
+    (dims by shape as in `from_columns`, `node` where the trailing length is the nodes'),
+    `case_vars` per-case arrays `(case,)` and `case_coords` coordinates along `case` (the varied
+    parameters), each array or `(array, attributes)`."""
+    t = np.asarray(times, dtype=np.float64)
+    data, n1 = _time_variables(columns, ("case",), t, scales, time_unit)
+    for name, v in case_vars.items():
+        values, a = v if isinstance(v, tuple) else (v, var_attrs(name, scales, time_unit))
+        data[name] = (("case",), np.asarray(values), dict(a))
+    n_case = len(data[next(iter(case_vars))][1]) if case_vars else len(next(iter(columns.values())))
+    coords: dict = {
+        "case": ("case", np.arange(n_case), {"long_name": "case of the batch (outer product of the varied values)"}),
+        "time": ("time", t, var_attrs("time", scales, time_unit)),
+    }
+    for name, v in case_coords.items():
+        values, a = v if isinstance(v, tuple) else (v, {})
+        coords[name] = ("case", np.asarray(values), dict(a))
+    if n1 is not None:
+        coords["theta"] = _node_coordinate(n1)
+    ds = xr.Dataset(data, coords=coords)
+    ds.attrs.update({k: _json_safe(v) for k, v in attrs.items()})
+    return ds

@@ -15,14 +15,17 @@ points by spectral interpolation with the parity of each field, using
 offset keeps full relative precision however close the point is.
 
 The plan depends only on $N$ (the nodes are material points), so it is built
-once, in numpy, and passed to the compiled vector field as data.
+once, in numpy, and passed to the compiled vector field as data; `build_plan` keeps the
+last few it built (an N = 64 plan takes ~0.5 s of numpy and three small compiles).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -109,9 +112,22 @@ def _side(length: float, near: float, rule: QuadratureRule, h: float):
     return np.concatenate(t), np.concatenate(w)
 
 
+# plans kept by `build_plan`: a few, as a plan holds 2 (N+1)^2 q doubles (q ~ 40 + 3.3 N
+# quadrature points per target: 4 MB at N = 64, 0.9 GB at N = 256)
+PLANS_KEPT = 4
+
+
 def build_plan(n: int, rule: QuadratureRule | None = None) -> QuadraturePlan:
-    """The quadrature plan for `n` intervals (numpy, once per resolution)."""
-    rule = QuadratureRule() if rule is None else rule
+    """The quadrature plan for `n` intervals (numpy, once per resolution: the last `PLANS_KEPT`
+    plans are kept, keyed by `n` and the rule, and returned again; their arrays are immutable).
+    Built eagerly even inside a trace (a model created in a jitted function): a kept plan holds
+    constants, never a tracer of one trace."""
+    with jax.ensure_compile_time_eval():
+        return _cached_plan(int(n), QuadratureRule() if rule is None else rule)
+
+
+@functools.lru_cache(maxsize=PLANS_KEPT)
+def _cached_plan(n: int, rule: QuadratureRule) -> QuadraturePlan:
     h = np.pi / n
     th = spectral.nodes(n)
     offsets, weights = [], []

@@ -28,6 +28,7 @@ Components are ordered (radial, axial) = (r, y) throughout capjax.
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
@@ -186,13 +187,34 @@ def single_layer_velocity(
 
     `f[:, 0]` is the radial and `f[:, 1]` the axial component. Normalisation check: a
     uniform $\Delta\mathbf f=-\mathbf F/(4\pi a^2)$ on a sphere of radius $a$ gives the
-    Stokes velocity $\mathbf F/(6\pi\mu a)$."""
-    from ..geometry.meridian import geometry
+    Stokes velocity $\mathbf F/(6\pi\mu a)$.
+
+    Compiled once per N (`single_layer_velocity_eager` is the same computation op by op), with
+    the quadrature plan of N built once (`quadrature.build_plan` keeps it)."""
     from .quadrature import build_plan
 
     r = jnp.asarray(r, dtype=jnp.float64)
     y = jnp.asarray(y, dtype=jnp.float64)
     plan = build_plan(r.shape[0] - 1) if plan is None else plan
-    geo = geometry(r, y)
-    g = ring_geometry(plan, geo, density=jnp.asarray(f))
+    return _single_layer_velocity(r, y, jnp.asarray(f, dtype=jnp.float64), jnp.asarray(viscosity, jnp.float64), plan)
+
+
+def single_layer_velocity_eager(r, y, f, viscosity=1.0, plan: QuadraturePlan | None = None) -> Float[Array, "n1 2"]:
+    """`single_layer_velocity` evaluated op by op (not compiled as a whole): the reference its
+    compiled form is tested against."""
+    from .quadrature import build_plan
+
+    r = jnp.asarray(r, dtype=jnp.float64)
+    y = jnp.asarray(y, dtype=jnp.float64)
+    plan = build_plan(r.shape[0] - 1) if plan is None else plan
+    return _velocity(r, y, jnp.asarray(f, dtype=jnp.float64), viscosity, plan)
+
+
+def _velocity(r, y, f, viscosity, plan: QuadraturePlan):
+    from ..geometry.meridian import geometry
+
+    g = ring_geometry(plan, geometry(r, y), density=f)
     return -single_layer(plan, g) / (8.0 * np.pi * viscosity)
+
+
+_single_layer_velocity = jax.jit(_velocity)
