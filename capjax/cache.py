@@ -127,25 +127,43 @@ def exports_folder() -> Path | None:
     return None if not folder else Path(folder) / EXPORTS
 
 
+# the packages whose source is in every key: capjax's programs; a package that stores its own
+# programs (`inverse`) adds itself (`StoredFunction(sources=...)`), and its classes are then trusted
+SOURCES = ("capjax",)
+
+
 @functools.cache
-def _environment() -> str:
+def _source_digest(package: str) -> str:
+    """A digest of the source files of the installed `package` (its paths and contents)."""
+    import importlib.util
+
+    spec = importlib.util.find_spec(package)
+    roots = [] if spec is None or spec.submodule_search_locations is None else spec.submodule_search_locations
+    source = hashlib.sha256()
+    for root in map(Path, roots):
+        for f in sorted(root.rglob("*.py")):
+            source.update(f.relative_to(root).as_posix().encode())
+            source.update(f.read_bytes())
+    return source.hexdigest()
+
+
+@functools.cache
+def _environment(sources: tuple[str, ...] = SOURCES) -> str:
     """What, besides the function and its arguments, determines a traced program: the versions
-    of capjax (and a digest of its source files, so that an edited checkout never reuses an
-    older program), jax, jaxlib, equinox and diffrax, the backend and device, float64."""
+    of capjax (and a digest of the source files of the packages `sources`, capjax's by default, so
+    that an edited checkout never reuses an older program), jax, jaxlib, equinox and diffrax, the
+    backend and device, float64."""
     from importlib.metadata import version
 
     import jax
 
     from . import __version__
 
-    source = hashlib.sha256()
-    root = Path(__file__).resolve().parent
-    for f in sorted(root.rglob("*.py")):
-        source.update(f.relative_to(root).as_posix().encode())
-        source.update(f.read_bytes())
     device = jax.devices()[0]
     return (
-        f"capjax {__version__} {source.hexdigest()}; "
+        f"capjax {__version__} "
+        + " ".join(f"{p} {_source_digest(p)}" for p in sources)
+        + "; "
         + "; ".join(f"{p} {version(p)}" for p in ("jax", "jaxlib", "equinox", "diffrax"))
         + f"; {device.platform} {device.device_kind}; x64 {jax.config.read('jax_enable_x64')}"
     )
@@ -170,7 +188,9 @@ def _node_types(treedef, found: set) -> set:
     return found
 
 
-def export_key(name: str, treedef, leaves, dynamic, trusted: tuple[str, ...] = TRUSTED) -> str | None:
+def export_key(
+    name: str, treedef, leaves, dynamic, trusted: tuple[str, ...] = TRUSTED, sources: tuple[str, ...] = SOURCES
+) -> str | None:
     """The text that identifies the program `name` traces for arguments of tree `treedef` whose
     `leaves` are arrays where `dynamic` (described by shape, dtype and weak type) and static
     values elsewhere (described by `repr`), with the full names of the tree's classes. None when
@@ -178,9 +198,14 @@ def export_key(name: str, treedef, leaves, dynamic, trusted: tuple[str, ...] = T
     memory address (a static function or object without a stable `repr`) or elides part of a
     value (a large static array's `repr`): such a program is never stored."""
     types = _node_types(treedef, set()) | {type(leaf) for leaf, dyn in zip(leaves, dynamic) if not dyn}
-    if not all(t.__module__.split(".")[0] in trusted for t in types):
+    if not all(t.__module__.split(".")[0] in trusted + sources for t in types):
         return None
-    parts = [name, _environment(), str(treedef), " ".join(sorted(f"{t.__module__}.{t.__qualname__}" for t in types))]
+    parts = [
+        name,
+        _environment(sources),
+        str(treedef),
+        " ".join(sorted(f"{t.__module__}.{t.__qualname__}" for t in types)),
+    ]
     for leaf, dyn in zip(leaves, dynamic):
         if dyn:
             weak = bool(getattr(leaf, "weak_type", False))
@@ -215,7 +240,8 @@ class StoredFunction:
     A stored export that cannot be read (truncated, corrupt, another key) is ignored and
     replaced; failing to write one only costs the next process a trace. `folder` overrides
     where the exports are kept; `trusted` names the packages whose classes may appear in the
-    arguments of a stored program (`export_key`)."""
+    arguments of a stored program (`export_key`), and `sources` those whose source files are in
+    its key (capjax; a package storing its own programs names itself too, and is trusted)."""
 
     def __init__(
         self,
@@ -223,6 +249,7 @@ class StoredFunction:
         name: str | None = None,
         folder: str | os.PathLike | None = None,
         trusted: tuple[str, ...] = TRUSTED,
+        sources: tuple[str, ...] = SOURCES,
     ):
         import equinox as eqx
 
@@ -230,9 +257,10 @@ class StoredFunction:
         self.name = name or f"{fn.__module__}.{fn.__qualname__}"
         self.folder = None if folder is None else Path(folder)  # None: `exports_folder()` at each first call
         self.trusted = trusted
+        self.sources = tuple(sources)
         self._jit = eqx.filter_jit(fn)
         self._memo: dict[str, _Entry] = {}
-        functools.update_wrapper(self, fn)
+        functools.update_wrapper(self, fn, updated=())  # not its __dict__: a jit wrapper's fields would replace ours
 
     def __call__(self, *args):
         import equinox as eqx
@@ -243,7 +271,7 @@ class StoredFunction:
         if any(isinstance(leaf, jax.core.Tracer) for leaf in leaves):
             return self._jit(*args)
         dynamic = [eqx.is_array(leaf) for leaf in leaves]
-        key = export_key(self.name, treedef, leaves, dynamic, self.trusted)
+        key = export_key(self.name, treedef, leaves, dynamic, self.trusted, self.sources)
         if key is None:
             return self._jit(*args)
         entry = self._memo.get(key)
@@ -260,7 +288,8 @@ class StoredFunction:
         if folder is None:
             return None
         digest = hashlib.sha256(key.encode()).hexdigest()[:32]
-        return folder / f"{self.name.rsplit('.', 1)[-1]}-{_environment_digest()}-{digest}.jaxexport"
+        short = re.sub(r"\W+", "_", self.name.split("[", 1)[0].rsplit(".", 1)[-1])  # no '-': `_prune` splits on it
+        return folder / f"{short}-{_environment_digest(self.sources)}-{digest}.jaxexport"
 
     def _entry(self, key: str, treedef, leaves, dynamic) -> _Entry:
         import jax
@@ -286,7 +315,7 @@ class StoredFunction:
             return out_leaves
 
         try:
-            exported = jax.export.export(jax.jit(flat))(*specs)
+            exported = _export(jax.jit(flat), specs)
         except Exception as e:  # e.g. a non-array output or an effect jax.export refuses
             _log.info("%s: not exported (%s: %s); traced in every process", self.name, type(e).__name__, e)
             return _Entry(self._jit)
@@ -296,9 +325,26 @@ class StoredFunction:
         return _Entry(jax.jit(exported.call), trees[-1])
 
 
+def _export(jitted, specs):
+    """`jax.export.export(jitted)(*specs)`; where the program calls library routines whose custom-call
+    targets carry no cross-version guarantee (LAPACK's QR or SVD of a least-squares solve), they are
+    allowed: a stored export is keyed by the jaxlib version (`_environment`), so it only ever runs
+    with the jaxlib that exported it."""
+    import jax
+
+    try:
+        return jax.export.export(jitted)(*specs)
+    except ValueError as e:
+        if "custom calls" not in str(e):
+            raise
+    targets = sorted(set(re.findall(r"custom_call @([\w.$-]+)", jitted.lower(*specs).as_text())))
+    checks = [jax.export.DisabledSafetyCheck.custom_call(t) for t in targets]
+    return jax.export.export(jitted, disabled_checks=checks)(*specs)
+
+
 @functools.cache
-def _environment_digest() -> str:
-    return hashlib.sha256(_environment().encode()).hexdigest()[:8]
+def _environment_digest(sources: tuple[str, ...] = SOURCES) -> str:
+    return hashlib.sha256(_environment(sources).encode()).hexdigest()[:8]
 
 
 def _prune(path: Path) -> None:
@@ -348,8 +394,9 @@ def _load(path: Path, key: str, specs) -> tuple[Any, Any] | None:
             raise ValueError("stored for another key")
         exported = jax.export.deserialize(bytearray(stored["exported"]))
         out_tree = jax.tree.structure(stored["out"])
-        shapes = [(tuple(a.shape), a.dtype, bool(a.weak_type)) for a in exported.in_avals]
-        if shapes != [(tuple(s.shape), s.dtype, bool(s.weak_type)) for s in specs]:
+        # shapes and dtypes (an export does not keep weak types; the key does)
+        shapes = [(tuple(a.shape), a.dtype) for a in exported.in_avals]
+        if shapes != [(tuple(s.shape), s.dtype) for s in specs]:
             raise ValueError("other input shapes")
         if out_tree.num_leaves != len(exported.out_avals):
             raise ValueError("output tree does not match")
@@ -363,6 +410,7 @@ def _load(path: Path, key: str, specs) -> tuple[Any, Any] | None:
 
 __all__ = [
     "ENV",
+    "SOURCES",
     "EXPORTS",
     "TRUSTED",
     "StoredFunction",

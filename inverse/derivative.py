@@ -24,6 +24,8 @@ import equinox as eqx
 import jax.numpy as jnp
 from equinox import AbstractClassVar
 
+from capjax.cache import SOURCES, StoredFunction
+
 from . import misfit as _misfit
 from .problems import AbstractFitProblem
 from .steady import Steady, WarmStart, implicit_steady, trajectory_steady
@@ -133,16 +135,25 @@ def shape_residuals(
     return rho, st
 
 
-@eqx.filter_jit
-def steady_jit(scene: AbstractFitProblem, theta, warm: WarmStart | None = None) -> Steady:
-    """`steady_state` by `ImplicitSteady`, compiled (per scene structure)."""
+# inverse's programs are kept across processes (`capjax.cache.StoredFunction`) with inverse's
+# source in their key, as capjax's are with capjax's
+STORED_SOURCES = (*SOURCES, "inverse")
+
+
+def _steady_implicit(scene: AbstractFitProblem, theta, warm: WarmStart | None = None) -> Steady:
     return steady_state(scene, theta, ImplicitSteady(), warm)
+
+
+steady_jit = StoredFunction(_steady_implicit, "inverse.derivative.steady_jit", sources=STORED_SOURCES)
+steady_jit.__doc__ = """`steady_state` by `ImplicitSteady`, compiled once per scene structure and kept across
+processes (`capjax.cache.StoredFunction`): `steady_jit(scene, theta, warm=None) -> Steady`."""
 
 
 __all__ = [
     "AbstractDerivative",
     "AbstractTrajectoryDerivative",
     "DERIVATIVES",
+    "STORED_SOURCES",
     "FAILED_RESIDUAL",
     "ForwardTrajectory",
     "ImplicitSteady",

@@ -14,11 +14,13 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from capjax.cache import StoredFunction
 from capjax.capsule import CapsuleModel
 from capjax.geometry.meridian import deformation, geometry
 from capjax.integrate import SolveOptions, Status, simulate
 from capjax.membrane import traction
 
+from .derivative import STORED_SOURCES
 from .problems import AbstractFitProblem
 from .steady import max_rate
 
@@ -74,13 +76,16 @@ def design_metrics(scene: AbstractFitProblem, theta, r, y):
 FORWARD_CHECK = SolveOptions(rtol=1e-8, atol=1e-10, steady_tol=1e-5, max_steps=20000)
 
 
-@eqx.filter_jit
-def _forward(scene: AbstractFitProblem, theta, t1: float, options: SolveOptions):
+def _forward_solve(scene: AbstractFitProblem, theta, t1: float, options: SolveOptions):
     model = scene.model(theta)
     traj = simulate(model, t1, None, options=options)
     x = traj.state_final
     d, t, g = design_metrics(scene, theta, x.r, x.y)
     return x.r, x.y, d, t, g, max_rate(model, x), traj.t_final, traj.num_steps, traj.event_mask, traj.result
+
+
+# kept across processes (`capjax.cache.StoredFunction`)
+_forward = StoredFunction(_forward_solve, "inverse.design_check.forward", sources=STORED_SOURCES)
 
 
 def forward_check(

@@ -29,9 +29,17 @@ import jax.numpy as jnp
 import numpy as np
 
 from capjax import theory
+from capjax.cache import StoredFunction
 
 from . import misfit as _misfit
-from .derivative import AbstractDerivative, ImplicitSteady, checked_derivative, shape_residuals, steady_jit
+from .derivative import (
+    STORED_SOURCES,
+    AbstractDerivative,
+    ImplicitSteady,
+    checked_derivative,
+    shape_residuals,
+    steady_jit,
+)
 from .driver import checked_starts, lm_runner, multistart
 from .observe import Observation
 from .problems import AbstractFitProblem
@@ -78,7 +86,11 @@ def _lm_runner(
         rho, st = shape_residuals(sc, data, fixed_theta.at[jnp.asarray(idx)].set(jnp.exp(p)), method, warm)
         return rho, st
 
-    return lm_runner(fn, rtol, atol, max_steps, method.lm_jacobian, _follow_steady if continuation else None)
+    run = lm_runner(fn, rtol, atol, max_steps, method.lm_jacobian, _follow_steady if continuation else None)
+    # kept across processes: everything the closure holds is in the name (the scene, the data and the
+    # warm state are its arguments)
+    name = f"inverse.fit.lm[{method.name} free={idx} steps={max_steps} rtol={rtol} atol={atol} follow={continuation}]"
+    return StoredFunction(run, name, sources=STORED_SOURCES)
 
 
 def fit(

@@ -211,3 +211,36 @@ def test_compile_time_counts_nested_spans_once():
     assert cc.count == 1 and cc.seconds > 0
     assert max(cc.trace_s, cc.lower_s, cc.xla_s) <= cc.seconds <= cc.trace_s + cc.lower_s + cc.xla_s + 1e-9
     assert "from the cache" in cc.summary()
+
+
+def test_a_program_with_lapack_least_squares_is_stored_and_loaded(tmp_path):
+    # Levenberg-Marquardt's linear solves call LAPACK routines whose custom calls jax.export does not
+    # guarantee across jaxlib versions; a stored export is keyed by the jaxlib version, so they are
+    # allowed (`cache._export`), and the loaded program equals the traced one bit for bit
+    def solve(a, b):
+        return jnp.linalg.lstsq(a, b)[0], jnp.linalg.svd(a)[1]
+
+    a = jnp.asarray(np.random.default_rng(0).normal(size=(6, 3)))
+    b = jnp.arange(6.0)
+    with CompileCounter() as cc:
+        first = cache.StoredFunction(solve, "test.lstsq", folder=tmp_path)(a, b)
+    assert cc.exports_stored == 1
+    with CompileCounter() as cc:
+        loaded = cache.StoredFunction(_refuse, "test.lstsq", folder=tmp_path)(a, b)
+    assert cc.exports_loaded == 1
+    _equal(loaded, first)
+    _equal(first, eqx.filter_jit(solve)(a, b))
+
+
+def test_a_package_storing_its_programs_puts_its_source_in_the_key():
+    # inverse's programs (`inverse.derivative.STORED_SOURCES`) are keyed by inverse's source as well:
+    # an edited inverse never loads a program traced from its older code
+    from inverse.derivative import STORED_SOURCES
+    from inverse.steady import WarmStart
+
+    warm = WarmStart(state=capjax.State(*capjax.sphere(8)), valid=jnp.asarray(True))
+    leaves, treedef = jax.tree.flatten((warm,))
+    dynamic = [eqx.is_array(leaf) for leaf in leaves]
+    assert cache.export_key("f", treedef, leaves, dynamic) is None  # an inverse class, inverse's source not in the key
+    key = cache.export_key("f", treedef, leaves, dynamic, sources=STORED_SOURCES)
+    assert key is not None and f"inverse {cache._source_digest('inverse')}" in key
