@@ -40,6 +40,8 @@ from . import __version__
 from .cache import EXPORT_LOAD_SPAN, EXPORT_LOADED, EXPORT_STORED, StoredFunction
 from .capsule import CapsuleModel, State
 from .diagnostics import snapshot
+from .integrate import floor as floor_test
+from .integrate.floor import SteadyFloor
 from .integrate.options import SolveOptions
 from .integrate.solve import Trajectory, solve_with_events
 from .integrate.status import Status, stack_mask
@@ -251,6 +253,8 @@ class RunResult:
     xla_time_s: float = 0.0
     exports_loaded: int = 0  # programs loaded from stored exports instead of traced
     run_time_s: float = 0.0  # this session's wall time less its compile time: integrating, diagnosing, writing
+    steady_floor: SteadyFloor | None = None  # the floor of the steady test at the end time (`integrate.floor`)
+    steady_tol: float | None = None
 
     def compile_summary(self) -> str:
         """`compile 12.3 s (trace 9.1, lower 0.8, XLA 2.4; 2 of 4 from the cache), run 1.4 s`."""
@@ -281,6 +285,8 @@ class RunResult:
             result=self.status.diffrax_result(),  # pyright: ignore[reportArgumentType]
             num_steps=jnp.asarray(steps),
             num_evaluations=jnp.asarray(int(ds.attrs["num_vector_field_evaluations"])),
+            floor=self.steady_floor,
+            steady_tol=self.steady_tol,
         )
 
 
@@ -405,13 +411,20 @@ def _run_scene(
         state, t_start, old_status = check_resumable(scene, old)
         prev_wall, prev_steps, prev_evals, prev_segments = _counters(old)
         rec = _Record(*netcdf.columns(old))
-        finished = old_status not in (Status.running, Status.interrupted, Status.end_time, Status.max_steps)
+        finished = old_status not in (
+            Status.running,
+            Status.interrupted,
+            Status.end_time,
+            Status.steady_at_floor,
+            Status.max_steps,
+        )
         if (
             finished
             or t_start >= scene.run.t_end * (1 - 1e-12)
             or (old_status == "max_steps" and prev_steps >= scene.run.max_steps)
         ):
-            return RunResult(old_status, old_status.message, old, path, state, t_start, 0, 0, 0, prev_wall)
+            told = str(old.attrs.get("diagnosis", old_status.message))
+            return RunResult(old_status, told, old, path, state, t_start, 0, 0, 0, prev_wall)
         todo = times[times > t_start * (1 + 1e-12) + 1e-12]
     else:
         state = model.initial_state()
@@ -422,6 +435,7 @@ def _run_scene(
     stages = options.stages
 
     status, steps, evals, k = Status.running, prev_steps, prev_evals, 0
+    floor, diagnosis = None, None  # the floor of the steady test, measured at the end time
     wall = lambda: prev_wall + time.perf_counter() - wall0  # noqa: E731
     t_now = t_start
     last_write, write_cost = -math.inf, 0.0
@@ -436,7 +450,8 @@ def _run_scene(
             "scene": scene.to_json(),
             "time_unit": scene.time_unit,
             "status": status.value,
-            "diagnosis": status.message,
+            "diagnosis": status.message if diagnosis is None else diagnosis,
+            **({} if floor is None else floor.attrs()),
             "t_final": t_now,
             "num_steps": steps,
             "num_vector_field_evaluations": evals,
@@ -513,6 +528,9 @@ def _run_scene(
                 on_segment(k, t_now)
         else:
             status = Status.end_time
+            floor = end_floor(model, rec, options)
+            if floor is not None and options.steady_tol is not None and floor.reached(options.steady_tol):
+                status, diagnosis = Status.steady_at_floor, floor.message(options.steady_tol)
     except BaseException:
         status = Status.interrupted
         raise
@@ -525,7 +543,7 @@ def _run_scene(
     ds = rec.dataset(attrs(), scales)
     return RunResult(
         status,
-        status.message,
+        status.message if diagnosis is None else diagnosis,
         ds,
         path,
         state,
@@ -541,6 +559,27 @@ def _run_scene(
         cc.xla_s,
         cc.exports_loaded,
         wall() - prev_wall - cc.seconds,
+        steady_floor=floor,
+        steady_tol=options.steady_tol,
+    )
+
+
+def end_floor(model: CapsuleModel, rec: "_Record", options: SolveOptions) -> SteadyFloor | None:
+    """The floor of the steady test at the end of a run, from its snapshots on the host (the first
+    two and the last two: `integrate.floor.from_record`, nothing compiled); None without a steady
+    test, for a scene the test does not apply to (`integrate.floor.applies`) or with a single
+    snapshot. The rate is the snapshot's node speed times $k_f$."""
+    if options.steady_tol is None or not floor_test.applies(model) or len(rec.times) < 2:
+        return None
+    return floor_test.from_record(
+        np.asarray(rec.times),
+        rec.column("r"),
+        rec.column("y"),
+        rec.column("volume"),
+        rec.column("area"),
+        float(model.kinematic_factor) * rec.column("speed"),
+        options.rtol,
+        options.atol,
     )
 
 

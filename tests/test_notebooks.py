@@ -57,7 +57,7 @@ def _finite_numbers(obj, path="") -> list[str]:
 
 
 def _check_forward(res: dict, stdout: str, out: Path) -> None:
-    ok = ("end_time", "steady_state")
+    ok = ("end_time", "steady_state", "steady_at_floor")
     assert res["N"] == N_CI and res["N_discocyte"] >= 20  # the discocyte scenes are held at N >= 20
     # Ca_f = 0.1 opens into a stretched prolate shape (paper fig:c1 g-i). Measured at N = 20,
     # t = 40: D = 0.517, area change -12.9 % on the way (paper: about 13 %), -9.6 % at the end,

@@ -1,6 +1,7 @@
 """Time integration (diffrax), its options, the termination events and the run status."""
 
 from .events import VOLUME_LIMIT as VOLUME_LIMIT
+from .floor import SteadyFloor as SteadyFloor
 from .options import SOLVERS as SOLVERS
 from .options import FirstStepPID as FirstStepPID
 from .options import SolveOptions as SolveOptions

@@ -19,6 +19,7 @@ from jaxtyping import Array, Float
 from .._checks import check_range
 from ..capsule import CapsuleModel, State
 from . import events
+from .floor import SteadyFloor, applies, measure
 from .options import SolveOptions
 from .status import Status, stack_mask
 
@@ -27,7 +28,9 @@ class Trajectory(eqx.Module):
     """Saved snapshots and how the run ended.
 
     `ts` holds the requested save times reached, then the stopping time (the end
-    time or the event time), then +inf padding; `states` matches it."""
+    time or the event time), then +inf padding; `states` matches it. `floor` (a run with a
+    `steady_tol`) measures the floor of the steady test at the end (`floor.SteadyFloor`): a run
+    that reaches its end time on it ends as `steady_at_floor`, not `end_time`."""
 
     ts: Float[Array, " k"]
     states: State
@@ -37,13 +40,23 @@ class Trajectory(eqx.Module):
     result: diffrax.RESULTS
     num_steps: Array
     num_evaluations: Array
+    floor: SteadyFloor | None = None
+    steady_tol: float | None = eqx.field(static=True, default=None)
+
+    def at_floor(self) -> bool:
+        """Whether the end state sits on the floor of the steady test (`SteadyFloor.reached`)."""
+        return self.floor is not None and self.steady_tol is not None and self.floor.reached(self.steady_tol)
 
     def status(self) -> Status:
         """The stopping reason."""
-        return Status.decode(self.event_mask, self.result)
+        return Status.decode(self.event_mask, self.result, at_floor=self.at_floor())
 
     def diagnosis(self) -> str:
-        return self.status().message
+        status = self.status()
+        if status is Status.steady_at_floor:
+            assert self.floor is not None and self.steady_tol is not None  # at_floor() needs both
+            return self.floor.message(self.steady_tol)
+        return status.message
 
     @property
     def valid(self) -> np.ndarray:
@@ -123,6 +136,13 @@ def simulate(
     # diffrax stores the t1 (or event-time) snapshot right after the last saved time
     last = jnp.argmax(jnp.where(jnp.isfinite(sol.ts), sol.ts, -jnp.inf))
     final = jax.tree.map(lambda a: a[last], sol.ys)
+    floor = None
+    if options.steady_tol is not None and ts.size >= 2 and applies(model):
+        # after the solve, not in its loop: one more vector field, no host callback (the test needs two
+        # saved states before the end: a first and a last save interval)
+        floor = measure(
+            model.vector_field, 0.0, state0, sol.ts, sol.ys, sol.ts[last], final, options.rtol, options.atol
+        )
     return Trajectory(
         ts=sol.ts,
         states=sol.ys,
@@ -133,6 +153,8 @@ def simulate(
         num_steps=sol.stats["num_steps"],
         # nominal: the explicit stages per step plus the steady-state check
         num_evaluations=sol.stats["num_steps"] * (options.stages + 1),
+        floor=floor,
+        steady_tol=options.steady_tol,
     )
 
 

@@ -56,6 +56,12 @@ class Status(str, enum.Enum):
     max_steps = "max_steps", "the step size collapsed or the run needs more steps (max_steps reached)"
     solver_failure = "solver_failure", "the solver failed (e.g. the implicit solver's Newton iteration diverged)"
     end_time = "end_time", "reached the end time without a steady state"
+    steady_at_floor = (
+        "steady_at_floor",
+        "reached the end time steady to the discretisation's floor: the shape stopped moving to within what the "
+        "volume leak or the time integration's noise lets it, while max |dx/dt| stays above steady_tol "
+        "(`floor.SteadyFloor`; the run's diagnosis gives the floor)",
+    )
     running = (
         "running",
         "the run was in progress when this file was written (continue it with `capjax run --resume`)",
@@ -67,22 +73,24 @@ class Status(str, enum.Enum):
 
     @property
     def ok(self) -> bool:
-        """A run that ended as intended: at a steady state or at its end time."""
-        return self in (Status.steady_state, Status.end_time)
+        """A run that ended as intended: at a steady state (to the tolerance or to the floor) or at its end time."""
+        return self in (Status.steady_state, Status.steady_at_floor, Status.end_time)
 
     @overload
     @classmethod
-    def decode(cls, event_mask, result, *, finished: Literal[True] = True) -> Status: ...
+    def decode(cls, event_mask, result, *, finished: Literal[True] = True, at_floor: bool = False) -> Status: ...
     @overload
     @classmethod
-    def decode(cls, event_mask, result, *, finished: bool) -> Status | None: ...
+    def decode(cls, event_mask, result, *, finished: bool, at_floor: bool = False) -> Status | None: ...
     @classmethod
-    def decode(cls, event_mask, result, *, finished: bool = True) -> "Status | None":
+    def decode(cls, event_mask, result, *, finished: bool = True, at_floor: bool = False) -> "Status | None":
         """The one decoder: the first event of `EVENTS` that fired, else the solver's result.
 
         **Arguments:** `event_mask`, booleans stacked in the order of `EVENTS` (`stack_mask`); `result`,
         a `diffrax.RESULTS` member (or its array); `finished=False` (a segment of a run) returns None
-        for a solve that reached its end time normally instead of `end_time`."""
+        for a solve that reached its end time normally instead of `end_time`; `at_floor=True` (the end state
+        sits on the floor of the steady test, `floor.SteadyFloor.reached`) turns that `end_time` into
+        `steady_at_floor`."""
         mask = np.asarray(event_mask)
         result = jax.device_get(result)  # compare on the host: no tiny compiles per decode
         if mask.ndim and mask.any():
@@ -91,7 +99,9 @@ class Status(str, enum.Enum):
             return cls.max_steps
         if result != diffrax.RESULTS.successful and result != diffrax.RESULTS.event_occurred:
             return cls.solver_failure
-        return cls.end_time if finished else None
+        if not finished:
+            return None
+        return cls.steady_at_floor if at_floor else cls.end_time
 
     def diffrax_result(self):
         """The `diffrax.RESULTS` member a solve that ended this way returns (for rebuilt trajectories)."""
