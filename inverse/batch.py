@@ -41,6 +41,7 @@ import numpy as np
 from . import design_check as _design_check
 from . import fit as _fit
 from .misfit import padded_size
+from .noise import DEFAULT_NOISE
 from .observe import Observation
 from .problems import AbstractFitProblem
 from .result import FitResult
@@ -180,6 +181,8 @@ def fit_many(
     pad_to: int | None = None,
     frames: Sequence[int | None] | None = None,
     on_result: Callable[[CellResult], None] | None = None,
+    scale_by_residuals: bool | None = DEFAULT_NOISE.scale_by_residuals,
+    correlated_noise: bool | None = DEFAULT_NOISE.correlated_noise,
     **fit_options,
 ) -> list[CellResult]:
     r"""Fit the steady shape of `problem` to every observation, one `CellResult` per cell, in order.
@@ -195,6 +198,8 @@ def fit_many(
     - `client`: a `distributed.Client` (chunks of cells are its tasks), or None: in this process.
     - `batch_size`: cells per task (with `client`); in this process the cells run one by one.
     - `starts`, `free`, `viscosity`, `strain_rate`, `fit_options`: as `inverse.fit.fit`.
+    - `scale_by_residuals`, `correlated_noise`: as `inverse.fit.fit`, with its defaults
+      (`inverse.noise.DEFAULT_NOISE`: where needed).
     - `check`: also run a plain forward simulation at each estimate
       (`design_check.forward_check`: `fitted_D_forward` and the fitted shape of `capjax fit`).
     - `pad_to`: the common number of observed points (default: the largest
@@ -220,7 +225,15 @@ def fit_many(
     frames = [None] * len(obs) if frames is None else list(frames)
     if len(frames) != len(obs):
         raise ValueError(f"frames: {len(frames)} frame numbers for {len(obs)} observations")
-    options = dict(starts=starts, free=free, viscosity=viscosity, strain_rate=strain_rate, **fit_options)
+    options = dict(
+        starts=starts,
+        free=free,
+        viscosity=viscosity,
+        strain_rate=strain_rate,
+        scale_by_residuals=scale_by_residuals,
+        correlated_noise=correlated_noise,
+        **fit_options,
+    )
     job = _Job(problem=problem, fit_options=options, pad_to=size, check=bool(check))
     if client is None:
         out = []

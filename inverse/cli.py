@@ -10,11 +10,14 @@ not pay for them.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from enum import Enum
 from pathlib import Path
 from typing import Optional
 
 import typer
+
+from .noise import CORRELATION_FACTOR_LIMIT, DEFAULT_NOISE
 
 
 def register(app: typer.Typer) -> None:
@@ -26,6 +29,18 @@ def register(app: typer.Typer) -> None:
 class Rest(str, Enum):
     sphere = "sphere"
     discocyte = "discocyte"
+
+
+class View(str, Enum):
+    silhouette = "silhouette"
+    section = "section"
+
+
+_VIEW_HELP = (
+    "which curve of the cell the outline is: silhouette (bright-field, phase-contrast or other "
+    "transmitted-light side views and their masks: dimples hidden) or section (a mid-plane optical "
+    "section: confocal, light sheet)"
+)
 
 
 class Flow(str, Enum):
@@ -178,9 +193,68 @@ def _read_contour_file(f: Path, units, pixel_size, images: bool):
     return observe.read_contours(f, units=units, pixel_size=None)
 
 
-def _read_cells(files, sigma_edge, axis, units, pixel_size, mask: bool) -> list[_Cell]:
-    """Every cell of `files` (contour files: a cell per frame; images: one cell), each with its
-    observation or the reason it was refused (a file that cannot be read is one refused cell)."""
+def _bending_modulus(text: str) -> float:
+    """`--bending-modulus` in J: a number (J) or an energy with a unit ('2e-19 J', '50 kT' is not one)."""
+    from capjax.units import ureg
+
+    try:
+        q = ureg().Quantity(text.strip())
+        v = float(q.to("J").magnitude) if isinstance(q, ureg().Quantity) and not q.dimensionless else float(q)
+    except Exception:  # pint raises many kinds
+        fail(f"--bending-modulus: cannot read {text!r} as an energy (J, or with a unit such as '2e-19 J')")
+    if not (0 < v < 1e-15):
+        fail(f"--bending-modulus: must be > 0 J and below 1e-15 J (a red cell's is about 2e-19 J), got {text!r}")
+    return v
+
+
+def _seconds(option: str, text: str) -> float:
+    """A time of the command line in seconds: a number (s) or a quantity with a unit ('10 ms')."""
+    from capjax.units import ureg
+
+    try:
+        q = ureg().Quantity(text.strip())
+        v = float(q.to("s").magnitude) if isinstance(q, ureg().Quantity) and not q.dimensionless else float(q)
+    except Exception:  # pint raises many kinds
+        fail(f"{option}: cannot read {text!r} as a time (seconds, or with a unit such as '10 ms')")
+    if not (v == v and abs(v) < float("inf")):
+        fail(f"{option}: must be a finite time, got {text!r}")
+    return v
+
+
+def _frame_times(interval: str | None, first: str | None, times: str | None) -> Callable[[int], list | None]:
+    """The time stamps of an image stack's frames from `--frame-interval`/`--first-frame-time` or
+    `--frame-times` (strictly increasing, >= 0): a function of the number of frames (None: not given)."""
+    if times is not None and (interval is not None or first is not None):
+        fail("--frame-times lists every frame's time: give it or --frame-interval (with --first-frame-time), not both")
+    if times is not None:
+        ts = [_seconds("--frame-times", t) for t in times.split(",")]
+        if any(t < 0 for t in ts) or any(b <= a for a, b in zip(ts, ts[1:])):
+            fail(f"--frame-times: must be >= 0 (since the onset) and strictly increasing, got {times!r}")
+
+        def listed(count: int):
+            if count != len(ts):
+                fail(f"--frame-times: {len(ts)} times for a stack of {count} frames")
+            return ts
+
+        return listed
+    if interval is None:
+        if first is not None:
+            fail("--first-frame-time: needs --frame-interval")
+        return lambda count: None
+    dt = _seconds("--frame-interval", interval)
+    t0 = 0.0 if first is None else _seconds("--first-frame-time", first)
+    if dt <= 0 or t0 < 0:
+        fail(f"--frame-interval must be > 0 and --first-frame-time >= 0, got {interval!r} and {first!r}")
+    return lambda count: [t0 + k * dt for k in range(count)]
+
+
+def _read_cells(
+    files, sigma_edge, axis, units, pixel_size, mask: bool, view: str = "silhouette", frame_times=lambda count: None
+) -> list[_Cell]:
+    """Every cell of `files` (contour files: a cell per frame; images: a cell per page of a TIFF
+    stack, with `frame_times(pages)` as time stamps), each with its observation or the reason it
+    was refused (a file that cannot be read is one refused cell)."""
+    import dataclasses
     import warnings as _warnings
 
     from . import observe
@@ -195,16 +269,24 @@ def _read_cells(files, sigma_edge, axis, units, pixel_size, mask: bool) -> list[
         image = f.suffix.lower() in IMAGE_SUFFIXES
         try:
             if image:
-                img = observe.read_image(f)
+                pages = observe.read_image_frames(f)
+                stamps = frame_times(len(pages)) if len(pages) > 1 else None
+                outline = observe.contour_from_mask if mask else observe.contour_from_image
+                contours = []
                 with _warnings.catch_warnings(record=True) as caught:
                     _warnings.simplefilter("always")
-                    try:
-                        if mask:
-                            contours = [observe.contour_from_mask(img, pixel_size, source=str(f))]
-                        else:
-                            contours = [observe.contour_from_image(img, pixel_size, source=str(f))]
-                    except ValueError as e:
-                        raise ValueError(f"{f}: {e}") from None
+                    for k, img in enumerate(pages):
+                        where = str(f) if len(pages) == 1 else f"{f} (page {k})"
+                        try:
+                            c = outline(img, pixel_size, source=where)
+                        except ValueError as e:
+                            if len(pages) == 1:
+                                raise ValueError(f"{where}: {e}") from None
+                            contours.append(_Cell(f, k, reason=f"{where}: {e}"))  # the stack's other pages go on
+                            continue
+                        if len(pages) > 1:
+                            c = dataclasses.replace(c, frame=k, time_s=None if stamps is None else stamps[k])
+                        contours.append(c)
                 read_warnings = [str(w.message) for w in caught]
             else:
                 contours = _read_contour_file(f, units, pixel_size, images)
@@ -213,10 +295,13 @@ def _read_cells(files, sigma_edge, axis, units, pixel_size, mask: bool) -> list[
             cells.append(_Cell(f, reason=str(e)))
             continue
         for k in contours:
+            if isinstance(k, _Cell):
+                cells.append(k)
+                continue
             with _warnings.catch_warnings(record=True) as caught:
                 _warnings.simplefilter("always")
                 try:
-                    obs = observe.meridian_from_contour(k, sigma_edge, axis=ax)
+                    obs = observe.meridian_from_contour(k, sigma_edge, axis=ax, view=view)
                 except ValueError as e:
                     cells.append(_Cell(f, k.frame, k, reason=str(e)))
                     continue
@@ -262,8 +347,26 @@ def fit(
         "images or masks (.png, .tif, .npy, .npz: one cell each, need --pixel-size), or folders of them; "
         "see docs/guide/inverse.md 'Observations' and 'Many cells'",
     ),
-    sigma_edge: str = typer.Option(
-        ..., "--sigma-edge", help="edge noise: standard deviation of the edge position, in um or with a unit ('20 nm')"
+    sigma_edge: Optional[str] = typer.Option(
+        None,
+        "--sigma-edge",
+        help="edge noise: standard deviation of the edge position, in um or with a unit ('20 nm'); default: "
+        "estimated from the fit's residuals (the fit starts from the asymmetry of the contour's two halves)",
+    ),
+    scale_by_residuals: Optional[bool] = typer.Option(
+        DEFAULT_NOISE.scale_by_residuals,
+        "--scale-by-residuals/--no-scale-by-residuals",
+        help="scale the standard errors by chi2/(M-k), i.e. take sigma from the residuals (default: exactly "
+        "when --sigma-edge is not given)",
+    ),
+    correlated_noise: Optional[bool] = typer.Option(
+        DEFAULT_NOISE.correlated_noise,
+        "--correlated-noise/--no-correlated-noise",
+        help="multiply the standard errors by the residual correlation factor f (edge noise correlated along "
+        f"the contour; default: where f > {CORRELATION_FACTOR_LIMIT})",
+    ),
+    max_steps: Optional[int] = typer.Option(
+        None, "--max-steps", help="most Levenberg-Marquardt steps per run (default: inverse.fit.fit's, 40)"
     ),
     out: Path = typer.Option(
         Path("fit_out"),
@@ -279,6 +382,7 @@ def fit(
         None, "--pixel-size", help="pixel size for pixel columns and images: um per pixel, or with a unit ('65 nm')"
     ),
     mask: bool = typer.Option(False, "--mask", help="the images are binary masks (nonzero inside the cell)"),
+    view: View = typer.Option(View.silhouette, "--view", help=_VIEW_HELP),
     axis: str = typer.Option(
         "major", "--axis", help="symmetry axis: major, minor, or its angle in degrees (the flow direction is best)"
     ),
@@ -291,6 +395,11 @@ def fit(
     strain_rate: Optional[float] = typer.Option(None, "--strain-rate", help="strain rate e in 1/s"),
     viscosity_ratio: float = typer.Option(1.0, "--viscosity-ratio", help="inner/outer viscosity lambda"),
     kappa_b: float = typer.Option(0.0, "--kappa-b", help="bending rigidity kappa_b / (a^2 E_s) (0: none)"),
+    bending_modulus: Optional[str] = typer.Option(
+        None,
+        "--bending-modulus",
+        help="bending modulus kappa_b held physically (J, or with a unit: '2e-19 J'), instead of --kappa-b",
+    ),
     free: str = typer.Option("Ca_f", "--free", help=_FREE_HELP + " (C is poorly determined by one shape)"),
     c: float = typer.Option(1.0, "--C", help=_C_HELP),
     start: Optional[list[str]] = typer.Option(
@@ -315,6 +424,15 @@ def fit(
     ),
     progress: Optional[bool] = typer.Option(
         None, "--progress/--no-progress", help="progress bar over the cells on stderr (default: when it is a terminal)"
+    ),
+    frame_interval: Optional[str] = typer.Option(
+        None, "--frame-interval", help="time between the pages of a TIFF stack (s, or with a unit: '10 ms')"
+    ),
+    first_frame_time: Optional[str] = typer.Option(
+        None, "--first-frame-time", help="time of a stack's first page since the onset of the flow (default 0)"
+    ),
+    frame_times: Optional[str] = typer.Option(
+        None, "--frame-times", metavar="T0,T1,...", help="time of every page of a TIFF stack since the onset"
     ),
     transient: bool = typer.Option(
         False,
@@ -347,6 +465,14 @@ def fit(
     (`inverse.series.fit_series`: forward-mode derivative through the trajectory); a transient
     also determines C much better than one steady shape.
 
+    Without --sigma-edge the edge noise is estimated from each fit's residuals (and the summary
+    says so); a given one that disagrees with them by more than a factor 3 is warned about. The
+    standard errors take the residual correlation along the contour into account where it is
+    needed (--correlated-noise/--no-correlated-noise to force it either way). C held fixed (the
+    default, --C 1) is score-tested: a fixed C that the data contradict is named in a warning.
+    Each result lists what the data determine (the Fisher information's eigen-directions) and
+    marks a fitted C they do not determine as not determined instead of reporting it.
+
     Example: capjax fit examples/observed_contour_sphere_Ca0.02_C1.csv --sigma-edge 0.02
     --viscosity 1e-3 --strain-rate 100 --out fit_out
     """
@@ -359,12 +485,26 @@ def fit(
     _positive_or_none("--strain-rate", strain_rate)
     if (viscosity is None) != (strain_rate is None):
         fail("--viscosity and --strain-rate: give both (for E_s and G in uN/m) or neither")
+    kappa_J = None if bending_modulus is None else _bending_modulus(bending_modulus)
+    if kappa_J is not None and kappa_b > 0:
+        fail("--bending-modulus holds kappa_b physically and --kappa-b fixes kappa_b / (a^2 E_s): give one")
+    if kappa_J is not None and strain_rate is None:
+        fail(
+            "--bending-modulus: needs --viscosity and --strain-rate "
+            "(they set E_s = mu e a / Ca_f, so kappa_b / (a^2 E_s))"
+        )
+    if kappa_J is not None and transient:
+        fail("--bending-modulus: not yet for --transient fits; give --kappa-b")
     if transient and strain_rate is None:
         fail("--transient: needs --strain-rate (1/s): it sets the time scale t_H = Ca_f / e of the transient")
     if overwrite and resume:
         fail("--overwrite replaces the earlier results and --resume continues them: give one of them")
     if batch_size < 1:
         fail(f"--batch-size: must be an integer >= 1, got {batch_size}")
+    if max_steps is not None and max_steps < 1:
+        fail(f"--max-steps: must be an integer >= 1, got {max_steps}")
+    if transient and sigma_edge is None:
+        fail("--transient: give --sigma-edge (the joint fit of the frames does not estimate the edge noise yet)")
     from capjax.distributed import check_workers
 
     try:
@@ -374,14 +514,21 @@ def fit(
     files = _inputs(inputs)
     single = len(inputs) == 1 and len(files) == 1 and files[0] == inputs[0]
     if transient and not single:
-        fail("--transient: fits the frames of one contour file; give one file")
+        fail("--transient: fits the frames of one contour file or TIFF stack; give one file")
     if pixel_size is None and any(f.suffix.lower() in IMAGE_SUFFIXES for f in files):
         fail("--pixel-size: needed for the images (um per pixel, or with a unit such as '65 nm')")
-    cells = _read_cells(files, sigma_edge, axis, units, pixel_size, mask)
+    stamps = _frame_times(frame_interval, first_frame_time, frame_times)
+    cells = _read_cells(files, sigma_edge, axis, units, pixel_size, mask, view.value, stamps)
+    if transient and any(k.contour is not None and k.contour.time_s is None for k in cells):
+        fail(
+            f"--transient: the frames of {files[0]} have no time stamps: a contour file needs a time column, "
+            "a TIFF stack --frame-interval or --frame-times"
+        )
     good = [k for k in cells if k.obs is not None]
     if not good:  # nothing to fit: the command's input is bad
         fail(cells[0].reason)
-    scene = _flow_scene(rest, n, viscosity_ratio, kappa_b)
+    # a held bending modulus: the scene carries bending, its kappa_b-hat set per trial (`inverse.held`)
+    scene = _flow_scene(rest, n, viscosity_ratio, 1.0 if kappa_J is not None else kappa_b)
     stem = files[0].stem if single else BATCH_STEM
     names = [f"{stem}_fit.{ext}" for ext in ("json", "csv", "png")[: 3 if figure else 2]]
     _output_folder(out, names, overwrite or resume)
@@ -389,6 +536,10 @@ def fit(
     options = {
         "sigma_edge": sigma_edge,
         "axis": axis,
+        "view": view.value,
+        "frame_interval": frame_interval,
+        "first_frame_time": first_frame_time,
+        "frame_times": frame_times,
         "rest": rest.value,
         "flow": flow.value,
         "n": n,
@@ -396,10 +547,14 @@ def fit(
         "strain_rate_per_s": strain_rate,
         "viscosity_ratio": viscosity_ratio,
         "kappa_b": kappa_b,
+        "bending_modulus_J": kappa_J,
         "free": list(free_names),
         "C": c,
         "starts": starts,
         "transient": transient,
+        "scale_by_residuals": scale_by_residuals,
+        "correlated_noise": correlated_noise,
+        "max_steps": max_steps,
     }
     if transient:
         refused = [k for k in cells if k.obs is None]
@@ -418,6 +573,7 @@ def fit(
             out,
             figure,
             t0,
+            dict(scale_by_residuals=bool(scale_by_residuals), correlated_noise=bool(correlated_noise)),
         )
     options = {**options, "units": units, "pixel_size": pixel_size, "mask": mask, "check": check}
     _fit_batch(
@@ -425,7 +581,16 @@ def fit(
         files,
         cells,
         scene,
-        dict(starts=starts, free=free_names, viscosity=viscosity, strain_rate=strain_rate),
+        dict(
+            starts=starts,
+            free=free_names,
+            viscosity=viscosity,
+            strain_rate=strain_rate,
+            scale_by_residuals=scale_by_residuals,
+            correlated_noise=correlated_noise,
+            **({} if max_steps is None else {"max_steps": max_steps}),
+            **({} if kappa_J is None else {"bending_modulus": kappa_J}),
+        ),
         options,
         out,
         stem,
@@ -556,9 +721,23 @@ def _write_fit(out: Path, stem: str, payload: dict, rows: list, cells, title: st
 
 
 def _fit_transient(
-    contour_file, contours, observations, scene, strain_rate, viscosity, free_names, starts, options, out, figure, t0
+    contour_file,
+    contours,
+    observations,
+    scene,
+    strain_rate,
+    viscosity,
+    free_names,
+    starts,
+    options,
+    out,
+    figure,
+    t0,
+    noise_kw,
 ):
-    """`capjax fit --transient`: one joint fit of all frames; JSON, CSV (a row per frame) and figure."""
+    """`capjax fit --transient`: one joint fit of all frames; JSON, CSV (a row per frame) and figure.
+    `noise_kw`: the noise options as `series.fit_series` takes them (booleans: the time-series fit
+    has no 'where needed' default; its warnings name the options)."""
     import time
     import types
     import warnings as _warnings
@@ -583,6 +762,7 @@ def _fit_transient(
                 starts=starts,
                 free=free_names,
                 viscosity=viscosity,
+                **noise_kw,
             )
     except ValueError as e:
         fail(str(e).replace("forcing_rate", "--strain-rate"))

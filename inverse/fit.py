@@ -11,8 +11,10 @@ loop that also moves the warm state to each accepted iterate) on the residual ve
 of `inverse.misfit` from one or several starts (`small_deformation_start` for a spherical
 rest shape uses Barthès-Biesel's slope $D=\frac{15}{2}(2+\nu)Ca_f$, $\nu=C/(1+C)$), keeps the best
 (`inverse.driver`), and reports standard errors from $(J^TJ)^{-1}$ (residuals are already
-divided by $\sigma$), their correlation, and warnings when the data cannot separate the
-parameters (`inverse.uncertainty`). A forward solve that fails at a trial step gives a large
+divided by $\sigma$), their correlation, what the data determine, a score test of the
+parameters held fixed, and warnings when the data cannot separate the parameters
+(`inverse.uncertainty`); without a given sigma_edge the edge noise is estimated from the
+residuals (`inverse.noise`). A forward solve that fails at a trial step gives a large
 constant residual there, so Levenberg–Marquardt rejects the step and shrinks its trust region
 instead of crashing.
 """
@@ -23,6 +25,7 @@ import functools
 import math
 import time
 import warnings
+from typing import ClassVar
 
 import jax
 import jax.numpy as jnp
@@ -41,10 +44,12 @@ from .derivative import (
     steady_jit,
 )
 from .driver import checked_starts, lm_runner, multistart
+from .held import fit_holding_bending
+from .noise import DEFAULT_NOISE
 from .observe import Observation
 from .problems import AbstractFitProblem
 from .result import FitResult, fitted_shape
-from .steady import UNSTABLE_RATE, Steady, WarmStart, steady_growth_rate
+from .steady import UNSTABLE_RATE, Steady, WarmStart, implicit_steady, steady_growth_rate
 from .uncertainty import Uncertainty
 
 
@@ -93,6 +98,48 @@ def _lm_runner(
     return StoredFunction(run, name, sources=STORED_SOURCES)
 
 
+class _NewtonAtEstimate(AbstractDerivative):
+    """Newton from the estimate's own steady state only (`implicit_steady(fallback=False)`): the
+    derivative of the residuals there without compiling the trajectory."""
+
+    name: ClassVar[str] = "implicit (Newton at the estimate)"
+    lm_jacobian: ClassVar[str] = "fwd"
+
+    def steady(self, scene: AbstractFitProblem, theta, warm: WarmStart | None = None) -> Steady:
+        return implicit_steady(scene, theta, warm, fallback=False)
+
+
+def _log_jacobian(scene: AbstractFitProblem, theta, data, warm: WarmStart):
+    """The residuals at `theta`, their Jacobian in the log of every parameter (forward mode through
+    `shape_residuals`, Newton from `warm`), and whether that solve succeeded."""
+
+    def res(p):
+        rho, st = shape_residuals(scene, data, jnp.exp(p), _NewtonAtEstimate(), warm)
+        return rho, (rho, st.ok)
+
+    jac, (rho, ok) = jax.jacfwd(res, has_aux=True)(jnp.log(jnp.asarray(theta, dtype=jnp.float64)))
+    return rho, jac, ok
+
+
+# one compile per scene structure and padded size, kept across processes (as the LM solve)
+log_jacobian = StoredFunction(_log_jacobian, "inverse.fit.log_jacobian", sources=STORED_SOURCES)
+
+
+def _fixed_columns(scene, names, free, theta, data, steady: Steady, m_obs: int):
+    """`(values, jac, wall_s)` of the parameters held fixed at the estimate `theta` (their values and
+    the residuals' derivative in their logs, padding dropped) for the score test; None where there
+    are none or Newton from the estimate's steady state fails."""
+    fixed = [k for k in names if k not in free]
+    if not fixed:
+        return None
+    t0 = time.perf_counter()
+    _, jac, ok = jax.block_until_ready(log_jacobian(scene, jnp.asarray(theta), data, WarmStart.of(steady)))
+    if not bool(ok):
+        return None
+    cols = np.asarray(jac)[:m_obs][:, [names.index(k) for k in fixed]]
+    return {k: float(theta[names.index(k)]) for k in fixed}, cols, time.perf_counter() - t0
+
+
 def fit(
     obs: Observation,
     scene: AbstractFitProblem,
@@ -105,11 +152,12 @@ def fit(
     atol: float = 1e-4,
     viscosity: float | None = None,
     strain_rate: float | None = None,
-    scale_by_residuals: bool = False,
-    correlated_noise: bool = False,
+    scale_by_residuals: bool | None = DEFAULT_NOISE.scale_by_residuals,
+    correlated_noise: bool | None = DEFAULT_NOISE.correlated_noise,
     restarts: int = 3,
     continuation: bool = True,
     pad_to: int | None = None,
+    bending_modulus: float | None = None,
 ) -> FitResult:
     """Levenberg–Marquardt fit of the steady shape of `scene` to `obs`.
 
@@ -121,10 +169,17 @@ def fit(
       (`ImplicitSteady()`, `ForwardTrajectory()`, `ReverseTrajectory()`).
     - `viscosity` (Pa s) and `strain_rate` (1/s): give E_s and G in physical units (field scene:
       `strain_rate` = eps_e eps0 E0^2 / viscosity, so that viscosity x rate is the Maxwell stress).
+    - `bending_modulus` (J): hold the bending modulus physically, so that kappa_b / (a^2 E_s) follows
+      the trial E_s (`inverse.held`; needs `viscosity`, `strain_rate` and a scene with bending).
     - `scale_by_residuals`: multiply the covariance by chi2/(M-k), i.e. estimate sigma
-      from the residuals instead of trusting sigma_edge.
+      from the residuals instead of trusting sigma_edge. Default (None): exactly when the
+      observation has no given sigma_edge (`Observation.sigma_given`; the fit then starts from
+      the nominal `noise.nominal_edge_noise_um` and reports the estimate).
     - `correlated_noise`: multiply the covariance by f^2, f = `residual_correlation_factor` of
-      the residuals at the estimate (always reported; a warning above CORRELATION_FACTOR_LIMIT).
+      the residuals at the estimate. Default (None): where f > CORRELATION_FACTOR_LIMIT (f is
+      always reported). The defaults are `noise.DEFAULT_NOISE`'s, shared with `capjax fit`.
+    - Parameters not in `free` are score-tested at the estimate (`noise.ScoreTest`, one extra
+      forward-mode Jacobian); a fixed value the data contradict is named in a warning.
     - `restarts`: LM is restarted from where it stopped (fresh trust region) while the
       Gauss–Newton step there exceeds `GN_STEP_LIMIT` standard errors; the result is
       flagged not converged if it still does.
@@ -135,6 +190,26 @@ def fit(
       The estimate's steady state is checked for stability (`steady_growth_rate`).
     - `pad_to`: pad the observed points to this many (at least their count) instead of their
       bucket `misfit.padded_size`; cells padded alike share one compiled solve (`inverse.batch`)."""
+    if bending_modulus is not None:
+        return fit_holding_bending(
+            fit,
+            obs,
+            scene,
+            bending_modulus,
+            viscosity,
+            strain_rate,
+            starts=starts,
+            free=free,
+            method=method,
+            max_steps=max_steps,
+            rtol=rtol,
+            atol=atol,
+            scale_by_residuals=scale_by_residuals,
+            correlated_noise=correlated_noise,
+            restarts=restarts,
+            continuation=continuation,
+            pad_to=pad_to,
+        )
     method = checked_derivative(method)
     names = scene.names
     free, starts = checked_starts(names, free, starts, small_deformation_start(obs, scene))
@@ -171,6 +246,7 @@ def fit(
     growth = steady_growth_rate(scene, theta, st_fit.state) if implicit and ok else math.nan
     wall = time.perf_counter() - t0
     values = {k: float(theta[i]) for i, k in enumerate(names)}
+    fixed = _fixed_columns(scene, names, free, theta, data, st_fit, m_obs) if ok else None
     unc = Uncertainty.at_estimate(
         best,
         free,
@@ -179,7 +255,18 @@ def fit(
         scale_by_residuals,
         correlated_noise,
         restarts,
+        sigma_given=obs.sigma_given,
+        fixed=None if fixed is None else fixed[:2],
     )
+    if fixed is not None:
+        unc.score_test["wall_s"] = fixed[2]
+    elif ok and len(free) < len(names):
+        unc.notes.append("no score test of the fixed parameters: Newton from the estimate's steady state failed")
+    if ok and not obs.view.describes(st_fit.r, st_fit.y):
+        unc.warnings.append(
+            f"the fitted shape is outside the {obs.view.name} model's assumptions (its height is not monotone "
+            "between its highest and lowest points: a fold hides part of it in a side view); check the fit"
+        )
     if growth > UNSTABLE_RATE:
         unc.warnings.append(
             f"the fitted steady state is unstable (growth rate {growth:.3g}/t_H > {UNSTABLE_RATE:g}): "
@@ -188,7 +275,10 @@ def fit(
         )
     for w in unc.warnings:
         warnings.warn(w, stacklevel=2)
-    phys = unc.physical(values, names, obs.radius_um, viscosity, strain_rate) if ok else {}
+    # the cell's equivalent radius: the observation's, times its view's ratio at the estimate (a
+    # silhouette hides the dimples, so its solid is larger than the cell: `inverse.views`)
+    radius_um = obs.radius_um * obs.view.radius_ratio(st_fit.r, st_fit.y) if ok else obs.radius_um
+    phys = unc.physical(values, names, radius_um, viscosity, strain_rate) if ok else {}
     return FitResult.from_best(
         best,
         unc,
@@ -202,6 +292,7 @@ def fit(
         n_nodes=scene.n,
         method=method.name,
         physical=phys,
+        radius_um=radius_um,
         starts_tried=tried,
         growth_rate=growth,
     )

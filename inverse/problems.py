@@ -11,6 +11,12 @@ the two final problems fill in the parameters:
 With the viscosity $\mu$ and strain rate $e$ of the experiment and the equivalent radius $a$
 measured from the observation, $E_s=\mu e a/Ca_f$ (and $G=E_s(1+C)/(2(1+2C))$ for the Skalak law).
 Everything is nondimensional: lengths in $a$, tensions in $E_s$, times in $t_H=\mu a/E_s$.
+
+**Physical constants held.** A bending modulus known physically ($\kappa_b\approx2\times10^{-19}$ J
+for a red cell) is not a fixed $\hat\kappa_b=\kappa_b/(a^2E_s)$ while $E_s$ is fitted: with the
+stress scale $\tau$ of the forcing ($\mu e$ in flow, $\varepsilon_e\varepsilon_0E_0^2$ in a field),
+$E_s=\tau a/Ca$, so $\hat\kappa_b=\beta\,Ca$ with $\beta=\kappa_b/(\tau a^3)$ a constant of the
+experiment (`with_physical_bending`): every trial $Ca$ then has the same physical $\kappa_b$.
 """
 
 import abc
@@ -56,6 +62,8 @@ class AbstractFitProblem(eqx.Module):
     newton_tol: float = eqx.field(static=True, default=1e-10)  # Newton stops once its update is below this (a)
     freeze: float = eqx.field(static=True, default=1e-3)  # modes damped below this by the filter are frozen
     jacobian_step: float = eqx.field(static=True, default=1e-6)  # central-difference step of the steady Jacobian
+    # kappa_b / (tau a^3): the bending rigidity follows the capillary number (`with_physical_bending`)
+    bending_per_capillary: jax.Array | None = None
 
     # class variables, not fields: pyright reads equinox's AbstractClassVar as a dataclass field
     names: AbstractClassVar[tuple[str, ...]]  # pyright: ignore[reportGeneralTypeIssues]
@@ -68,6 +76,27 @@ class AbstractFitProblem(eqx.Module):
     @abc.abstractmethod
     def model(self, theta) -> CapsuleModel:
         """The capsule model at the physical parameters `theta` (in the order of `names`)."""
+
+    def with_physical_bending(self, bending_modulus_J: float, stress_Pa: float, radius_um: float):
+        r"""This problem with the bending modulus $\kappa_b$ (J) held physically: $\hat\kappa_b=\beta\,Ca$,
+        $\beta=\kappa_b/(\tau a^3)$ with the forcing's stress scale $\tau$ (Pa: $\mu e$, or
+        $\varepsilon_e\varepsilon_0E_0^2$) and the cell's equivalent radius $a$ (µm). Needs a scene
+        created with bending (its spontaneous curvature is kept)."""
+        for name, v in (("bending_modulus", bending_modulus_J), ("stress", stress_Pa), ("radius_um", radius_um)):
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name}: must be finite and > 0, got {v!r}")
+        if self.base_model.bending is None:
+            raise ValueError("bending_modulus: the scene has no bending; create it with bending=capjax.Bending(...)")
+        beta = bending_modulus_J / (stress_Pa * (radius_um * 1e-6) ** 3)
+        return eqx.tree_at(
+            lambda s: s.bending_per_capillary, self, jnp.asarray(beta, jnp.float64), is_leaf=lambda x: x is None
+        )
+
+    def _held(self, model: CapsuleModel, ca) -> CapsuleModel:
+        """`model` with the physically held constants at the capillary number `ca`."""
+        if self.bending_per_capillary is None:
+            return model
+        return eqx.tree_at(lambda m: m.bending.rigidity, model, self.bending_per_capillary * ca)
 
     def rest_deformation(self) -> float:
         return float(capjax.deformation(jnp.asarray(self.rest_r), jnp.asarray(self.rest_y)))
@@ -112,7 +141,7 @@ class ExtensionalFlowScene(AbstractFitProblem):
     def model(self, theta) -> CapsuleModel:
         ca, c = theta[0], theta[1]
         law = Skalak.from_young(1.0, c)
-        return eqx.tree_at(lambda m: (m.law, m.farfield), self.base_model, (law, Extensional(ca)))
+        return self._held(eqx.tree_at(lambda m: (m.law, m.farfield), self.base_model, (law, Extensional(ca))), ca)
 
 
 class FieldScene(AbstractFitProblem):
@@ -154,7 +183,7 @@ class FieldScene(AbstractFitProblem):
     def model(self, theta) -> CapsuleModel:
         ca, c = theta[0], theta[1]
         law = Skalak.from_young(1.0, c)
-        return eqx.tree_at(lambda m: (m.law, m.electric.capillary), self.base_model, (law, ca))
+        return self._held(eqx.tree_at(lambda m: (m.law, m.electric.capillary), self.base_model, (law, ca)), ca)
 
 
 __all__ = ["AbstractFitProblem", "ExtensionalFlowScene", "FieldScene"]

@@ -35,6 +35,11 @@ CSV_COLUMNS = (
     "chi2",
     "reduced_chi2",
     "rms_distance_um",
+    "sigma_edge_um",
+    "sigma_edge_from",
+    "fisher_condition",
+    "not_determined",
+    "score_test_p",
     "observed_D",
     "fitted_D_forward",
     "success",
@@ -58,6 +63,7 @@ def observation_record(obs, frame=None) -> dict:
         "asymmetry_um": obs.asymmetry_um,
         "n_input_points": obs.n_input,
         "sigma_edge_um": obs.sigma_edge_um,
+        "sigma_given": getattr(obs, "sigma_given", True),  # False: sigma_edge_um is the nominal start
         "deformation": obs.deformation(),
         "units": {
             "radius_um": "um",
@@ -118,10 +124,15 @@ def csv_row(obs, result, check=None, frame=None, *, status: str | None = None, w
     """A cell's row of the results table (`CSV_COLUMNS`); `status` defaults to converged or
     not_converged (`result.success`), `warnings` to the fit's."""
     v, se, ph = result.values, result.rel_stderr, result.physical
+    nd, noise = result.not_determined, result.noise
+    given = noise.get("sigma_given", True)
 
     def phys(k, field):
         q = ph.get(k)
         return "" if q is None else q[field]
+
+    def param(k, d):  # a parameter the data do not determine is not reported (see `not_determined`)
+        return "" if k in nd else d.get(k, "")
 
     return {
         "source": obs.source,
@@ -129,10 +140,10 @@ def csv_row(obs, result, check=None, frame=None, *, status: str | None = None, w
         "time_s": "" if obs.time_s is None else obs.time_s,
         "n_points": result.n_points,
         "radius_um": obs.radius_um,
-        "Ca_f": v.get("Ca_f"),
-        "Ca_f_rel_stderr": se.get("Ca_f", ""),
-        "C": v.get("C"),
-        "C_rel_stderr": se.get("C", ""),
+        "Ca_f": param("Ca_f", v),
+        "Ca_f_rel_stderr": param("Ca_f", se),
+        "C": param("C", v),
+        "C_rel_stderr": param("C", se),
         "E_s_uN_per_m": phys("E_s", "value"),
         "E_s_rel_stderr": phys("E_s", "rel_stderr"),
         "G_uN_per_m": phys("G", "value"),
@@ -140,6 +151,12 @@ def csv_row(obs, result, check=None, frame=None, *, status: str | None = None, w
         "chi2": result.chi2,
         "reduced_chi2": result.reduced_chi2,
         "rms_distance_um": result.rms_distance_um,
+        # the edge noise the errors rest on: the given one, or the residuals' estimate
+        "sigma_edge_um": noise.get("sigma_edge_um" if given else "sigma_edge_from_residuals_um", ""),
+        "sigma_edge_from": ("given" if given else "residuals") if noise else "",
+        "fisher_condition": result.identifiability.get("fisher_condition_number", ""),
+        "not_determined": "; ".join(f"{k}: {why}" for k, why in nd.items()),
+        "score_test_p": result.score_test.get("p_value", ""),
         "observed_D": obs.deformation(),
         "fitted_D_forward": "" if check is None else check.deformation,
         "success": result.success,
@@ -212,9 +229,12 @@ def fit_figure(path, cells: list[tuple], title: str = "", max_panels: int = 16) 
         ax.plot(yo, ro, "-", color="C0", lw=1.0, label="observed meridian")
         ax.plot(yo, -ro, "-", color="C0", lw=1.0)
         if check is not None and check.r is not None:
-            x, y = synthetic_contour(check.r, check.y, 400, radius_um=obs.radius_um)
+            # the fitted shape's curve of the observation's view, in the observation's frame
+            r_fit, y_fit = obs.view.in_frame(check.r, check.y)
+            x, y = synthetic_contour(r_fit, y_fit, 400, radius_um=obs.radius_um, view=obs.view)
             ax.plot(np.append(x, x[0]), np.append(y, y[0]), "--", color="C3", lw=1.3, label="fitted")
-        lab = ", ".join(f"{n} = {result.values[n]:.4g}" for n in result.free)
+        nd = result.not_determined
+        lab = ", ".join(f"{n} not determined" if n in nd else f"{n} = {result.values[n]:.4g}" for n in result.free)
         es = result.physical.get("E_s")
         if es is not None:
             lab += f"\nE_s = {es['value']:.3g} {es['units']}"

@@ -12,8 +12,6 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from . import misfit as _misfit
-
 
 def clean_json(o):
     """`o` with non-finite floats as None and numpy scalars and arrays as Python numbers and lists."""
@@ -56,8 +54,15 @@ class FitResult:
     gauss_newton_step_in_se: float = math.nan  # ~0 at a minimum (see GN_STEP_LIMIT)
     residual_correlation_factor: float = math.nan  # ~1 for independent noise (see residual_correlation_factor)
     growth_rate: float = math.nan  # 1/t_H, of the fitted steady state (< 0: stable; see steady_growth_rate)
+    radius_um: float = math.nan  # the cell's equivalent radius: the observation's times its view's radius_ratio
     shape_r_um: list[float] | None = None  # the fitted steady meridian (nodes, north to south pole), in µm,
-    shape_y_um: list[float] | None = None  # axial coordinate from its volume centroid (the observation's frame)
+    shape_y_um: list[float] | None = None  # axial coordinate, in the observation's frame (`inverse.views`)
+    # the edge noise: used (given or nominal), estimated from the residuals, how the errors treat it
+    noise: dict = dataclasses.field(default_factory=dict)
+    identifiability: dict = dataclasses.field(default_factory=dict)  # Fisher condition number, directions
+    not_determined: dict[str, str] = dataclasses.field(default_factory=dict)  # free parameter -> reason
+    score_test: dict = dataclasses.field(default_factory=dict)  # of the fixed parameters (`noise.ScoreTest`)
+    notes: list[str] = dataclasses.field(default_factory=list)  # what the fit did about the noise, what it determines
 
     @classmethod
     def from_best(cls, best, unc, *, sigma_um: float, ok: bool, shape: dict, **fields) -> "FitResult":
@@ -79,7 +84,14 @@ class FitResult:
     def to_dict(self) -> dict:
         units = {"Ca_f": "1 (mu e a / E_s)", "Ca_e": "1 (eps_e eps0 a E0^2 / E_s)", "C": "1"}
         params = {
-            k: {"value": v, "rel_stderr": self.rel_stderr.get(k), "units": units.get(k, "1"), "fitted": k in self.free}
+            k: {
+                "value": v,
+                "rel_stderr": self.rel_stderr.get(k),
+                "units": units.get(k, "1"),
+                "fitted": k in self.free,
+                "determined": k not in self.not_determined,
+                **({"not_determined": self.not_determined[k]} if k in self.not_determined else {}),
+            }
             for k, v in self.values.items()
         }
         d = dataclasses.asdict(self)
@@ -100,19 +112,25 @@ class FitResult:
         ]
         for k, v in self.values.items():
             se = self.rel_stderr.get(k)
+            if k in self.not_determined:
+                lines.append(f"  {k}: not determined by the data ({v:.3g} kept, not reported)")
+                continue
             lines.append(f"  {k} = {v:.5g}" + (f" +/- {100 * se:.2g} %" if se is not None else " (fixed)"))
         for k, q in self.physical.items():
-            lines.append(f"  {k} = {q['value']:.4g} {q['units']} +/- {100 * q['rel_stderr']:.2g} %")
+            mark = f" ({q['not_determined']})" if "not_determined" in q else ""
+            lines.append(f"  {k} = {q['value']:.4g} {q['units']} +/- {100 * q['rel_stderr']:.2g} %{mark}")
+        lines += [f"  {n}" for n in self.notes]
         lines += [f"  warning: {w}" for w in self.warnings]
         return "\n".join(lines)
 
 
 def fitted_shape(r, y, obs, ok: bool) -> dict:
-    """The steady meridian at the estimate in µm, centred on its volume centroid like the observation
-    (the `shape_r_um`, `shape_y_um` fields of a `FitResult`; empty where the solve failed)."""
+    """The steady meridian at the estimate in µm, scaled and centred as the observation is (its view's
+    frame, `inverse.views`; for a section: on its volume centroid): the `shape_r_um`, `shape_y_um`
+    fields of a `FitResult`, empty where the solve failed."""
     if not ok:
         return {}
-    rc, yc = _misfit.centred(jnp.asarray(r), jnp.asarray(y))
+    rc, yc = obs.view.in_frame(jnp.asarray(r), jnp.asarray(y))
     return {
         "shape_r_um": (np.asarray(rc) * obs.radius_um).tolist(),
         "shape_y_um": (np.asarray(yc) * obs.radius_um).tolist(),

@@ -196,8 +196,10 @@ def fit_series(
     )
     for w in unc.warnings:
         warnings.warn(w, stacklevel=2)
-    # a: the frames' mean equivalent radius (each frame is scaled by its own)
-    a_um = float(np.mean([o.radius_um for o in obs]))
+    # a: the frames' mean equivalent radius (each frame is scaled by its own; a silhouette's by the ratio
+    # of its view at the last frame's fitted shape, the cell's volume being the same in every frame)
+    ratio = obs[-1].view.radius_ratio(r_last, y_last) if ok else 1.0
+    a_um = float(np.mean([o.radius_um for o in obs])) * ratio
     phys = unc.physical(values, names, a_um, viscosity, forcing_rate) if ok else {}
     return FitResult.from_best(
         best,
@@ -212,5 +214,6 @@ def fit_series(
         n_nodes=scene.n,
         method="forward (transient)",
         physical=phys,
+        radius_um=a_um,
         starts_tried=[o.record() for o in outcomes],
     )

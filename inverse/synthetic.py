@@ -41,6 +41,10 @@ from scipy.ndimage import gaussian_filter
 from capjax.geometry import spectral
 from capjax.lengths import parse_length
 
+from . import silhouette
+from .curve import meridian_coefficients, meridian_curve
+from .views import AbstractView, Silhouette, view_from_name
+
 if TYPE_CHECKING:  # inverse.observe re-exports synthetic_contour: import it at run time only where used
     from .observe import Contour
 
@@ -82,6 +86,7 @@ def synthetic_contour(
     noise_um: float = 0.0,
     seed: int | None = 0,
     phase: float = 0.37,
+    view: AbstractView | str = Silhouette(),
 ) -> tuple[np.ndarray, np.ndarray]:
     """A closed side-view contour (x, y in µm) of the meridian given at spectral nodes.
 
@@ -89,13 +94,21 @@ def synthetic_contour(
     halves (theta in [0, 2 pi), r odd, y even) at `n_points` points equally spaced in
     theta, starting at `phase` (so no point need sit on a pole), scaled by `radius_um`,
     rotated so that the symmetry axis points at `angle_deg`, shifted to `centre_um`, and
-    given Gaussian noise of `noise_um` normal to the curve."""
+    given Gaussian noise of `noise_um` normal to the curve.
+
+    `view` (`inverse.views`): `Silhouette()` (default, what a camera records) replaces the angles
+    before the highest point theta_t (after the lowest, theta_b) by the caps that hide a dimple,
+    r = r(theta_t) theta / theta_t at y = y(theta_t) (`inverse.silhouette`); a convex shape, and
+    `Section()`, trace the meridian itself."""
+    view = view_from_name(view)
     t = phase + 2.0 * np.pi * np.arange(n_points) / n_points
     rn, yn, tj = jnp.asarray(r_nodes, dtype=jnp.float64), jnp.asarray(y_nodes, dtype=jnp.float64), jnp.asarray(t)
     rr = np.asarray(spectral.evaluate(rn, spectral.ODD, tj))
     yy = np.asarray(spectral.evaluate(yn, spectral.EVEN, tj))
     dr = np.asarray(spectral.evaluate(spectral.derivative(rn, spectral.ODD), spectral.EVEN, tj))
     dy = np.asarray(spectral.evaluate(spectral.derivative(yn, spectral.EVEN), spectral.ODD, tj))
+    if isinstance(view, Silhouette):
+        rr, yy, dr, dy = _with_caps(rn, yn, t, rr, yy, dr, dy)
     nrm = np.hypot(dr, dy)
     nr, ny = -dy / nrm, dr / nrm
     rng = np.random.default_rng(seed)
@@ -106,6 +119,26 @@ def synthetic_contour(
     x = radius_um * (yy * math.cos(th) - rr * math.sin(th)) + centre_um[0]
     y = radius_um * (yy * math.sin(th) + rr * math.cos(th)) + centre_um[1]
     return x, y
+
+
+def _with_caps(rn, yn, t, rr, yy, dr, dy):
+    """The traced meridian (both halves, angles `t`) with the parts a silhouette hides replaced by its caps."""
+    b, a = meridian_coefficients(rn, yn)
+    top, bottom = (float(x) for x in silhouette.extremes(a))
+    (re, ye), _, _ = meridian_curve(b, a, jnp.asarray([top, bottom]))
+    (rt, rb), (yt, yb) = np.asarray(re), np.asarray(ye)
+    phi = np.mod(t, 2.0 * np.pi)
+    half = np.where(phi <= np.pi, 1.0, -1.0)  # r is odd: the second half is the mirror image
+    th = np.where(phi <= np.pi, phi, 2.0 * np.pi - phi)
+    rr, yy, dr, dy = (np.array(v, dtype=float) for v in (rr, yy, dr, dy))
+    on_top, on_bottom = th < top, th > bottom  # empty for a convex pole (top = 0, bottom = pi)
+    if on_top.any():
+        rr[on_top] = half[on_top] * rt * th[on_top] / top
+        yy[on_top], dr[on_top], dy[on_top] = yt, rt / top, 0.0
+    if on_bottom.any():
+        rr[on_bottom] = half[on_bottom] * rb * (np.pi - th[on_bottom]) / (np.pi - bottom)
+        yy[on_bottom], dr[on_bottom], dy[on_bottom] = yb, -rb / (np.pi - bottom), 0.0
+    return rr, yy, dr, dy
 
 
 def _normals(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -203,10 +236,12 @@ def synthetic_image(
     supersample: int = 16,
     n_trace: int = 4096,
     seed: int | None = 0,
+    view: AbstractView | str = Silhouette(),
 ) -> SyntheticImage:
     """Grey-level side view of the meridian (r, y) (units of a) of a cell of equivalent radius
     `radius_um`, with its symmetry axis at `angle_deg` and its centre `offset_um` from the image
-    centre; see the module docstring for the steps and the noise parameters."""
+    centre; see the module docstring for the steps and the noise parameters. `view`: the outline
+    imaged (`synthetic_contour`; a camera records the silhouette)."""
     px = parse_length("pixel_size_um", pixel_size_um, "um", per_pixel=True)
     if not (math.isfinite(radius_um) and radius_um > 0):
         raise ValueError(f"radius_um: must be finite and > 0, got {radius_um!r}")
@@ -214,7 +249,7 @@ def synthetic_image(
         if not (math.isfinite(v) and v >= 0):
             raise ValueError(f"{name}: must be finite and >= 0, got {v!r}")
     rng = np.random.default_rng(seed)
-    xu, yu = synthetic_contour(r_nodes, y_nodes, n_trace, radius_um, angle_deg, (0.0, 0.0), 0.0)
+    xu, yu = synthetic_contour(r_nodes, y_nodes, n_trace, radius_um, angle_deg, (0.0, 0.0), 0.0, view=view)
     half = max(np.max(np.abs(xu)), np.max(np.abs(yu))) + margin_um
     n = int(math.ceil(2.0 * half / px)) + 1
     centre = ((n - 1) / 2.0 * px + offset_um[0], (n - 1) / 2.0 * px + offset_um[1])

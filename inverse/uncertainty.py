@@ -1,11 +1,17 @@
 r"""The uncertainty of a Levenberg–Marquardt estimate: covariance, standard errors, correlation,
-the convergence test and the warnings (shared by the steady and the time-series fit).
+the convergence test, the edge noise, the identifiability, a score test of the parameters held
+fixed, and the warnings (shared by the steady and the time-series fit).
 
 The residuals are already divided by the edge noise $\sigma$, so the covariance of the fitted
-log-parameters is $(J^TJ)^{-1}$ at the estimate, optionally scaled by $\chi^2/(M-k)$
-(`scale_by_residuals`: estimate $\sigma$ from the residuals) or by $f^2$, the residual
-correlation factor (`correlated_noise`). A fit counts as converged when the Gauss–Newton step
-from the estimate is below `GN_STEP_LIMIT` standard errors, whatever LM's own stopping test said.
+log-parameters is $(J^TJ)^{-1}$ at the estimate, scaled by $\chi^2/(M-k)$ (`scale_by_residuals`:
+estimate $\sigma$ from the residuals; by default exactly when no sigma_edge was given) and by
+$f^2$, the residual correlation factor (`correlated_noise`; by default where
+$f>$ `CORRELATION_FACTOR_LIMIT`): `inverse.noise.NoiseModel`. A fit counts as converged when the
+Gauss–Newton step from the estimate is below `GN_STEP_LIMIT` standard errors, whatever LM's own
+stopping test said. What the data determine comes from the eigen-directions of $J^TJ$
+(`inverse.noise.Identifiability`); a parameter they do not determine is kept with its reason and
+not reported. Parameters held fixed are tested by a score test (`inverse.noise.ScoreTest`): a
+fixed value the data contradict is named, instead of blaming the edge noise for the misfit.
 """
 
 from __future__ import annotations
@@ -15,11 +21,44 @@ import math
 
 import numpy as np
 
-from .noise import CORRELATION_FACTOR_LIMIT, GN_STEP_LIMIT, gauss_newton_step_in_se, residual_correlation_factor
+from .noise import (
+    CORRELATION_FACTOR_LIMIT,
+    GN_STEP_LIMIT,
+    LOG_STDERR_LIMIT,
+    SIGMA_MISMATCH_FACTOR,
+    Identifiability,
+    NoiseModel,
+    ScoreTest,
+    edge_noise_from_residuals,
+    gauss_newton_step_in_se,
+    residual_correlation_factor,
+)
 from .result import result_message
 
 CORRELATION_LIMIT = 0.95
-C_REL_ERROR_LIMIT = 0.5
+C_REL_ERROR_LIMIT = LOG_STDERR_LIMIT  # (its former name) a larger standard error of log C: C not determined
+# the convergence test with sigma estimated from the residuals uses standard errors at most this
+# many times finer than those of the nominal sigma (a noise-free contour would otherwise ask for a
+# minimum to round-off)
+_GN_SCALE_FLOOR = 0.01
+
+
+def _free_hint(free, extra) -> str:
+    both = tuple(free) + tuple(k for k in extra if k not in free)
+    return f"--free {','.join(both)}; free={both!r}"
+
+
+def _score_warning(st: ScoreTest, free) -> str:
+    fixed = ", ".join(f"{k} = {v:.4g}" for k, v in st.fixed.items())
+    moved = ", ".join(f"{k} ~ {v:.3g}" for k, v in st.one_step.items())
+    names = " and ".join(st.fixed)
+    setters = "; ".join(f"--{k}, starts=[{{'{k}': ...}}]" for k in st.fixed)
+    return (
+        f"the data contradict the fixed {fixed} (score test p = {st.p_value:.2g} < {st.level:g}: freeing {names} "
+        f"would lower chi2 by {st.chi2_drop:.3g} and the residual correlation factor from "
+        f"{st.correlation_factor_fixed:.2f} to {st.correlation_factor_free:.2f}; one Gauss-Newton step moves it "
+        f"to {moved}); fit {names} ({_free_hint(free, st.fixed)}) or give the right {names} ({setters})"
+    )
 
 
 @dataclasses.dataclass
@@ -36,6 +75,11 @@ class Uncertainty:
     success: bool  # the solve succeeded and the estimate is at the minimum (Gauss–Newton step)
     gauss_newton_step_in_se: float
     message: str
+    noise: dict = dataclasses.field(default_factory=dict)  # the edge noise used, estimated, and how the errors treat it
+    identifiability: dict = dataclasses.field(default_factory=dict)  # `Identifiability.to_dict()`
+    not_determined: dict = dataclasses.field(default_factory=dict)  # free parameter -> why the data do not determine it
+    score_test: dict = dataclasses.field(default_factory=dict)  # `ScoreTest.to_dict()` of the fixed parameters
+    notes: list = dataclasses.field(default_factory=list)  # what the fit did about the noise (not warnings)
 
     @classmethod
     def at_estimate(
@@ -48,20 +92,48 @@ class Uncertainty:
         correlated_noise,
         restarts,
         what="steady state",
+        *,
+        sigma_given: bool = True,
+        fixed=None,
     ) -> "Uncertainty":
         """Covariance, standard errors, correlation, convergence checks and warnings at the LM
         estimate `best` (a `driver.StartOutcome`: its residuals `rho`, Jacobian `jac`, `chi2`, `ok`
         the forward solve succeeded, `result` LM's result code; `what`: the name of the forward
-        solve in the warnings)."""
+        solve in the warnings).
+
+        - `sigma_edge_um`: the edge noise the residuals are in units of (given, or the nominal one
+          where `sigma_given` is False; then sigma is estimated from the residuals).
+        - `scale_by_residuals`, `correlated_noise`: True, False or None (the defaults of
+          `NoiseModel`: where needed).
+        - `fixed`: `(values, jac)` of the parameters held fixed, `values` a dict name -> value
+          and `jac` (M x q) the residuals' derivative in their logs at the estimate: they are
+          score-tested (`ScoreTest`). None: no test."""
+        noise = NoiseModel(scale_by_residuals, correlated_noise)
         chi2, rho, jac, ok, result = best.chi2, best.rho, best.jac, best.ok, best.result
         m, k = int(rho.size), len(free)
         red = chi2 / max(m - k, 1)
         jac = np.asarray(jac)
-        warn = []
+        warn, notes = [], []
         cov = None
         fcorr = math.nan
         rel: dict[str, float] = {}
         corr = [[math.nan] * k for _ in range(k)]
+        scale = noise.scales(sigma_given)
+        sigma_hat = edge_noise_from_residuals(chi2, m, k, sigma_edge_um) if bool(ok) else math.nan
+        info = {
+            "sigma_edge_um": sigma_edge_um,
+            "sigma_given": bool(sigma_given),
+            "sigma_edge_from_residuals_um": sigma_hat,
+            "scaled_by_residuals": bool(scale),
+            "correlated_noise_applied": False,
+        }
+        ident, st, bad = None, None, {}
+        # converged = at the minimum to a fraction of the standard error (the Gauss–Newton step there),
+        # whatever LM's own stopping test said (it can run out of steps on round-off-sized steps); in
+        # the standard errors of the sigma the errors are reported with
+        gn = gauss_newton_step_in_se(jac, np.asarray(rho)) if bool(ok) else math.inf
+        if bool(ok) and scale:
+            gn = gn / math.sqrt(max(red, _GN_SCALE_FLOOR))
         if bool(ok):
             jtj = jac.T @ jac
             try:
@@ -69,15 +141,26 @@ class Uncertainty:
             except np.linalg.LinAlgError:
                 cov = np.linalg.pinv(jtj)
                 warn.append("J^T J is singular: the parameters are not identifiable from this data")
-            if scale_by_residuals:
-                cov = cov * red
             fcorr = residual_correlation_factor(np.asarray(rho))
-            if correlated_noise:
-                cov = cov * fcorr**2
-            elif fcorr > CORRELATION_FACTOR_LIMIT:
+            inflate = noise.inflates(fcorr)
+            var_scale = (red if scale else 1.0) * (fcorr**2 if inflate else 1.0)
+            cov = cov * var_scale
+            info.update(correlated_noise_applied=inflate, covariance_scale=var_scale)
+            if fixed is not None:
+                values, jac_fixed = fixed
+                st = ScoreTest.of(rho, jac, jac_fixed, values, noise)
+            # only at the minimum: elsewhere the linearised test compares the wrong models
+            misfit = st is not None and st.contradicted and gn < GN_STEP_LIMIT
+            if inflate and noise.correlated_noise is None:
+                notes.append(
+                    f"the residuals are correlated along the contour (f = {fcorr:.2f} > {CORRELATION_FACTOR_LIMIT}): "
+                    "the standard errors are multiplied by f (--no-correlated-noise, correlated_noise=False: not)"
+                )
+            elif not inflate and fcorr > CORRELATION_FACTOR_LIMIT:
+                why = "a fixed parameter: see the score test" if misfit else "edge noise correlated over a few pixels?"
                 warn.append(
                     f"the residuals are correlated along the contour (f = {fcorr:.2f}): the standard errors "
-                    "are too small by about f (image edge noise?); try correlated_noise=True"
+                    f"are too small by about f ({why}); try --correlated-noise (correlated_noise=True)"
                 )
             sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
             rel = {name: float(sd[i]) for i, name in enumerate(free)}
@@ -88,28 +171,49 @@ class Uncertainty:
                     f"{free[0]} and {free[1]} are correlated (rho = {cm[0, 1]:+.3f} > {CORRELATION_LIMIT}): "
                     "the data cannot tell them apart; consider fixing one"
                 )
-            cname = names[1]
-            if cname in rel and rel[cname] > C_REL_ERROR_LIMIT:
-                warn.append(
-                    f"{cname} is not identifiable from this data (relative standard error "
-                    f"{100 * rel[cname]:.0f} % > {100 * C_REL_ERROR_LIMIT:.0f} %)"
+            ident = Identifiability.of(jac, free, var_scale)
+            bad = dict(ident.not_determined)
+            for name, why in bad.items():
+                warn.append(f"{name} is not determined by this data ({why}): not reported (kept as not determined)")
+            ratio = math.sqrt(red)
+            at_min = gn < GN_STEP_LIMIT  # short of the minimum the residuals say little about the noise
+            if not sigma_given:
+                notes.append(
+                    f"edge noise estimated from the residuals: {sigma_hat:.3g} um (the fit started from "
+                    f"{sigma_edge_um:.3g} um, from the asymmetry of the two halves)"
                 )
-            if not scale_by_residuals and (red > 3.0 or red < 0.2):
+                if at_min and ratio > SIGMA_MISMATCH_FACTOR:  # the nominal is model-free (rather too large: see noise)
+                    warn.append(
+                        f"the residuals ({sigma_hat:.3g} um) exceed the noise of the contour's two halves "
+                        f"({sigma_edge_um:.3g} um) by a factor {ratio:.3g} > {SIGMA_MISMATCH_FACTOR:g}: the model "
+                        "does not fit the shape within its noise"
+                        + (" (see the score test below)" if misfit else " (a parameter held fixed, or the model)")
+                    )
+            elif at_min and not 1.0 / SIGMA_MISMATCH_FACTOR <= ratio <= SIGMA_MISMATCH_FACTOR:
+                also = "; part of the misfit is a fixed parameter the data contradict (see below)" if misfit else ""
+                done = "; the standard errors are scaled by the residuals" if scale else ""
+                warn.append(
+                    f"the given sigma_edge = {sigma_edge_um:.3g} um disagrees with the residuals' estimate "
+                    f"{sigma_hat:.3g} um (factor {max(ratio, 1 / ratio):.3g} > {SIGMA_MISMATCH_FACTOR:g}{also}){done}: "
+                    f"give --sigma-edge {sigma_hat:.2g} (sigma_edge={sigma_hat:.2g}), leave it out to estimate it "
+                    "from the residuals, or scale the errors by them (--scale-by-residuals, scale_by_residuals=True)"
+                )
+            elif at_min and not scale and (red > 3.0 or red < 0.2):
                 warn.append(
                     f"chi2/(M-k) = {red:.3g}: the noise model (sigma_edge = {sigma_edge_um:g} um) does not "
-                    "match the residuals; standard errors are unreliable (try scale_by_residuals=True)"
+                    "match the residuals; standard errors are unreliable (try --scale-by-residuals, "
+                    "scale_by_residuals=True, or leave sigma_edge out)"
                 )
+            if misfit and st is not None:
+                warn.append(_score_warning(st, free))
         else:
             warn.append(f"the forward solve failed at the final parameters (no {what}); no estimate")
-        # converged = at the minimum to a fraction of the standard error (the Gauss–Newton step there),
-        # whatever LM's own stopping test said (it can run out of steps on round-off-sized steps)
-        gn = gauss_newton_step_in_se(jac, np.asarray(rho)) if bool(ok) else math.inf
         success = bool(ok) and gn < GN_STEP_LIMIT
         if bool(ok) and gn >= GN_STEP_LIMIT:
             warn.append(
                 f"not at the minimum: the Gauss–Newton step from the estimate is {gn:.2g} standard errors "
                 f"(after {restarts} restarts; Levenberg–Marquardt: {result_message(result)}); try other "
-                "starts or more max_steps"
+                "starts (--start) or more steps (--max-steps, max_steps=)"
             )
         msg = result_message(result)
         if success and msg != "converged":
@@ -125,6 +229,12 @@ class Uncertainty:
             success=success,
             gauss_newton_step_in_se=gn,
             message=msg,
+            noise=info,
+            identifiability={} if ident is None else ident.to_dict(),
+            not_determined=bad,
+            # (its verdict is warned about at the minimum only: `at_minimum`)
+            score_test={} if st is None else {**st.to_dict(), "at_minimum": bool(gn < GN_STEP_LIMIT)},
+            notes=notes + ([] if ident is None else ident.lines()),
         )
 
     def physical(self, values, names, radius_um, viscosity, strain_rate) -> dict:
@@ -147,6 +257,10 @@ class Uncertainty:
         var = float(gv @ cov @ gv) if cov is not None and cov.size else 0.0
         out["G"] = {"value": g * 1e6, "units": "uN/m", "rel_stderr": math.sqrt(max(var, 0.0))}
         out["a"] = {"value": radius_um, "units": "um", "rel_stderr": 0.0}
+        for key, deps in (("E_s", (names[0],)), ("G", (names[0], "C"))):
+            nd = [d for d in deps if d in self.not_determined]
+            if nd:  # kept, marked: the value rests on a parameter the data do not determine
+                out[key]["not_determined"] = f"depends on {' and '.join(nd)}, which the data do not determine"
         return out
 
     def result_fields(self) -> dict:
@@ -160,6 +274,11 @@ class Uncertainty:
             "warnings": self.warnings,
             "residual_correlation_factor": self.correlation_factor,
             "gauss_newton_step_in_se": self.gauss_newton_step_in_se,
+            "noise": self.noise,
+            "identifiability": self.identifiability,
+            "not_determined": self.not_determined,
+            "score_test": self.score_test,
+            "notes": self.notes,
         }
 
 

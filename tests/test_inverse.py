@@ -65,10 +65,11 @@ def _c_shape(n_arc=60):
 
 
 def test_contour_to_meridian_recovers_shape_axis_centre_and_radius():
-    # the P2 (eps = -0.3, oblate) shape traced as a side view with its axis at 35 degrees, in µm
+    # the P2 (eps = -0.3, oblate, slightly dimpled) meridian traced as a section with its axis at 35
+    # degrees, in µm (its silhouette: tests/test_silhouette.py)
     r, y = _p2_meridian(32)
-    x, yy = O.synthetic_contour(r, y, 200, radius_um=4.0, angle_deg=35.0, centre_um=(10.0, -3.0))
-    obs = O.meridian_from_contour(O.contour_from_arrays(x, yy, "um"), sigma_edge=0.02, axis="minor")
+    x, yy = O.synthetic_contour(r, y, 200, radius_um=4.0, angle_deg=35.0, centre_um=(10.0, -3.0), view="section")
+    obs = O.meridian_from_contour(O.contour_from_arrays(x, yy, "um"), sigma_edge=0.02, axis="minor", view="section")
     assert abs(obs.radius_um - 4.0) < 1e-4 * 4.0  # unit volume shape scaled by 4 µm
     assert abs(((obs.axis_angle_deg - 35.0 + 90.0) % 180.0) - 90.0) < 1e-6
     np.testing.assert_allclose(obs.centre_um, (10.0, -3.0), atol=1e-6)

@@ -44,6 +44,7 @@ from .images import contour_from_mask as contour_from_mask
 from .images import image_level as image_level
 from .images import observation_from_image as observation_from_image
 from .images import read_image as read_image
+from .images import read_image_frames as read_image_frames
 from .meridian import MAX_CONTOUR_POINTS as MAX_CONTOUR_POINTS
 from .meridian import Observation as Observation
 from .meridian import meridian_from_contour as meridian_from_contour

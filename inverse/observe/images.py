@@ -20,6 +20,7 @@ import numpy as np
 
 from capjax.lengths import parse_length
 
+from ..views import AbstractView, Silhouette
 from .contour import Contour, signed_area
 from .files import contour_from_arrays
 from .meridian import Observation, meridian_from_contour
@@ -247,20 +248,40 @@ def read_image(path) -> np.ndarray:
     return _as_image(a, p)
 
 
+def read_image_frames(path) -> list[np.ndarray]:
+    """The frames of an image file as 2-D float64 arrays: every page of a multi-page TIFF (a stack
+    from a camera: 8- or 16-bit, or float), else the one image of `read_image`."""
+    p = os.fspath(path)
+    if os.path.splitext(p)[1].lower() not in (".tif", ".tiff") or not os.path.exists(p):
+        return [read_image(p)]
+    try:
+        from PIL import Image, ImageSequence
+
+        with Image.open(p) as im:
+            pages = [np.asarray(page) for page in ImageSequence.Iterator(im)]
+    except Exception as err:  # PIL raises many types for unreadable files
+        raise ValueError(f"{p}: could not read the image ({err})") from None
+    if not pages:
+        raise ValueError(f"{p}: a TIFF file without pages")
+    return [_as_image(a, p if len(pages) == 1 else f"{p} (page {k})") for k, a in enumerate(pages)]
+
+
 def observation_from_image(
     image,
     pixel_size_um,
-    sigma_edge,
+    sigma_edge=None,
     *,
     mask: bool = False,
     level: float | None = None,
     axis: str | float = "major",
     n_points: int | None = None,
+    view: AbstractView | str = Silhouette(),
     **kw,
 ) -> Observation:
     """Image or mask (array or file path, see `read_image`) -> outline -> `meridian_from_contour`.
     `mask=True` treats nonzero pixels as the cell (`contour_from_mask`); otherwise the grey-level
-    outline of `contour_from_image` is used (`level`, `foreground` in `kw`)."""
+    outline of `contour_from_image` is used (`level`, `foreground` in `kw`). `view`: the image's
+    observation model (`inverse.views`; an image is a silhouette unless it is an optical section)."""
     src = ""
     if isinstance(image, (str, os.PathLike)):
         src = os.fspath(image)
@@ -269,4 +290,4 @@ def observation_from_image(
         c = contour_from_mask(image, pixel_size_um, source=src, **kw)
     else:
         c = contour_from_image(image, pixel_size_um, level, source=src, **kw)
-    return meridian_from_contour(c, sigma_edge, axis, n_points)
+    return meridian_from_contour(c, sigma_edge, axis, n_points, view=view)

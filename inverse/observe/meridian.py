@@ -20,6 +20,8 @@ from scipy.interpolate import CubicSpline
 
 from capjax.lengths import parse_length
 
+from ..noise import nominal_edge_noise_um
+from ..views import AbstractView, Silhouette, view_from_name
 from .contour import MIN_POINTS, Contour, polygon_moments
 from .files import read_contour
 
@@ -47,7 +49,9 @@ class Observation:
     asymmetry_um: float
     n_input: int
     time_s: float | None = None
+    view: AbstractView = Silhouette()
     source: str = ""
+    sigma_given: bool = True  # False: sigma_edge_um is the nominal noise (inverse.noise.nominal_edge_noise_um)
 
     @property
     def n_points(self) -> int:
@@ -93,11 +97,12 @@ def _arc_resample(px: np.ndarray, py: np.ndarray, m: int) -> tuple[np.ndarray, n
 
 def meridian_from_contour(
     contour: Contour,
-    sigma_edge,
+    sigma_edge=None,
     axis: str | float = "major",
     n_points: int | None = None,
     dense: int = 4096,
     degenerate_tol: float = 0.01,
+    view: AbstractView | str = Silhouette(),
 ) -> Observation:
     r"""Turn a closed side-view contour into the averaged, scaled, centred meridian.
 
@@ -111,13 +116,17 @@ def meridian_from_contour(
       directions are noise: a warning asks for an explicit angle.
     - `n_points`: intervals of the output meridian (default: half the input points, i.e.
       about one output point per independent edge sample of each half, at least 16).
+    - `view`: which curve of the cell the contour is (`inverse.views`): `Silhouette()` (default) for
+      a bright-field, phase-contrast or other transmitted-light side view, or a mask segmented from
+      one; `Section()` for a mid-plane optical section (confocal, light sheet) or a traced meridian.
 
     The contour is interpolated by a periodic cubic spline in chord length (`dense`
     evaluation points) before it is split, so coarse contours keep their curvature. A contour
     of k > `MAX_CONTOUR_POINTS` points is first binned to that many means of k / MAX_CONTOUR_POINTS
     consecutive points, whose edge noise is sigma_edge / sqrt(k / MAX_CONTOUR_POINTS) (`sigma`;
     the centroid and axes still come from all points): time and memory stay O(k)."""
-    sig = parse_length("sigma_edge", sigma_edge, "um", example="0.05 um")
+    view = view_from_name(view)
+    sig = None if sigma_edge is None else parse_length("sigma_edge", sigma_edge, "um", example="0.05 um")
     x, y = contour.x_um, contour.y_um
     _, c, mom = polygon_moments(x, y)
     m = min(contour.n_points, MAX_CONTOUR_POINTS)
@@ -199,30 +208,34 @@ def meridian_from_contour(
     w[1:] += 0.5 * ds
     w *= (n_out + 1) / w.sum()
     centre = c + yc * ex
+    edge = nominal_edge_noise_um(asym, float(a), contour.n_points / m) if sig is None else sig
     return Observation(
         r=ro / a,
         y=(yo - yc) / a,
         weights=w,
-        sigma=float(sig / math.sqrt(2.0 * contour.n_points / m) / a),
+        sigma=float(edge / math.sqrt(2 * contour.n_points / m) / a),
         radius_um=float(a),
-        sigma_edge_um=sig,
+        sigma_edge_um=edge,
         axis_angle_deg=angle,
         centre_um=(float(centre[0]), float(centre[1])),
         asymmetry_um=asym,
         n_input=contour.n_points,
         time_s=contour.time_s,
+        view=view,
         source=contour.source,
+        sigma_given=sig is not None,
     )
 
 
 def read_observation(
     path_or_contour,
-    sigma_edge,
+    sigma_edge=None,
     axis: str | float = "major",
     units: str | None = None,
     pixel_size=None,
     n_points: int | None = None,
+    view: AbstractView | str = Silhouette(),
 ) -> Observation:
-    """Read (if a path) a single contour and return its `Observation`."""
+    """Read (if a path) a single contour and return its `Observation` (`meridian_from_contour`)."""
     c = path_or_contour if isinstance(path_or_contour, Contour) else read_contour(path_or_contour, units, pixel_size)
-    return meridian_from_contour(c, sigma_edge, axis, n_points)
+    return meridian_from_contour(c, sigma_edge, axis, n_points, view=view)

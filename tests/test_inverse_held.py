@@ -1,0 +1,82 @@
+"""A physically held bending modulus (`inverse.held`, `AbstractFitProblem.with_physical_bending`).
+
+kappa_b-hat = kappa_b / (a^2 E_s) with E_s = tau a / Ca is beta Ca, beta = kappa_b / (tau a^3): the
+model at any trial Ca carries the same physical kappa_b, so a fit's E_s cannot depend on the E_s a
+user assumed to convert kappa_b (the slow test fits from two starts a factor 4 apart)."""
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import capjax
+import inverse
+from inverse import observe as O
+
+KAPPA_J = 2e-19  # a red cell's bending modulus (Evans & Skalak 1980: 1.8-2e-19 J)
+MU, RATE, A_UM = 1e-3, 100.0, 4.0  # water, 100/s, a 4 µm cell: tau = 0.1 Pa
+
+
+def test_held_bending_follows_the_capillary_number():
+    scene = inverse.ExtensionalFlowScene.create("sphere", 12, bending=capjax.Bending(1.0))
+    held = scene.with_physical_bending(KAPPA_J, MU * RATE, A_UM)
+    beta = KAPPA_J / (MU * RATE * (A_UM * 1e-6) ** 3)  # 0.03125
+    for ca in (0.01, 0.04):
+        m = held.model(jnp.asarray([ca, 1.0]))
+        # kappa_b-hat a^2 E_s = kappa_b whatever Ca: E_s = tau a / Ca
+        e_s = MU * RATE * A_UM * 1e-6 / ca
+        assert float(m.bending.rigidity) * (A_UM * 1e-6) ** 2 * e_s == pytest.approx(KAPPA_J, rel=1e-12)
+        assert float(m.bending.rigidity) == pytest.approx(beta * ca, rel=1e-12)
+    assert float(scene.model(jnp.asarray([0.04, 1.0])).bending.rigidity) == 1.0  # not held: fixed kappa-hat
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        ((KAPPA_J, 0.0, A_UM), "stress: must be finite and > 0"),
+        ((-1.0, 0.1, A_UM), "bending_modulus: must be finite and > 0"),
+        ((KAPPA_J, 0.1, float("nan")), "radius_um: must be finite and > 0"),
+    ],
+)
+def test_bad_held_bending_is_refused(args, match):
+    scene = inverse.ExtensionalFlowScene.create("sphere", 12, bending=capjax.Bending(1.0))
+    with pytest.raises(ValueError, match=match):
+        scene.with_physical_bending(*args)
+
+
+def test_held_bending_needs_a_scene_with_bending():
+    with pytest.raises(ValueError, match="the scene has no bending"):
+        inverse.ExtensionalFlowScene.create("sphere", 12).with_physical_bending(KAPPA_J, 0.1, A_UM)
+
+
+@pytest.mark.slow
+def test_fit_with_held_bending_does_not_depend_on_the_assumed_modulus():
+    """Truth: Ca_f = 0.02 (E_s = 20 uN/m) with kappa_b = 2e-19 J (kappa-hat = beta Ca_f = 6.25e-4),
+    N = 16, 140 noisy contour points. Fitted at N = 12 from Ca_f = 0.01 and 0.04 (E_s assumed 40 and
+    10 uN/m): both give the truth's E_s within 3 standard errors and each other's within 1e-3 of one
+    (the LM tolerance, 1e-4 relative, is far below the standard error of ~1 %)."""
+    truth = inverse.ExtensionalFlowScene.create("sphere", 16, bending=capjax.Bending(1.0))
+    truth = truth.with_physical_bending(KAPPA_J, MU * RATE, A_UM)
+    st = eqx.filter_jit(lambda th, sc: inverse.steady_state(sc, th))(jnp.asarray([0.02, 1.0]), truth)
+    assert bool(st.ok)
+    x, y = O.synthetic_contour(np.asarray(st.r), np.asarray(st.y), 140, radius_um=A_UM, noise_um=0.02, seed=3)
+    obs = O.meridian_from_contour(O.contour_from_arrays(x, y, "um"), 0.02)
+    scene = inverse.ExtensionalFlowScene.create("sphere", 12, bending=capjax.Bending(1.0))
+    fits = [
+        inverse.fit(
+            obs,
+            scene,
+            free=("Ca_f",),
+            starts=[{"Ca_f": ca, "C": 1.0}],
+            bending_modulus=KAPPA_J,
+            viscosity=MU,
+            strain_rate=RATE,
+        )
+        for ca in (0.01, 0.04)
+    ]
+    es = [f.physical["E_s"]["value"] for f in fits]
+    se = fits[0].physical["E_s"]["rel_stderr"]
+    assert all(f.success for f in fits)
+    assert abs(es[0] / es[1] - 1.0) < 1e-3 * se
+    assert abs(es[0] / 20.0 - 1.0) < 3 * se
+    assert any("bending modulus held at 2e-19 J" in n for n in fits[0].notes)
