@@ -207,6 +207,18 @@ def _bending_modulus(text: str) -> float:
     return v
 
 
+def _fit_scene(path: Path):
+    """The scene file of `capjax fit SCENE.toml OBS...`, read and checked (exit 2 naming the problem)."""
+    import capjax
+
+    if not path.is_file():
+        fail(f"{path}: no such scene file")
+    try:
+        return capjax.Scene.from_toml(path)
+    except ValueError as e:
+        fail(f"{path}: {e}")
+
+
 def _seconds(option: str, text: str) -> float:
     """A time of the command line in seconds: a number (s) or a quantity with a unit ('10 ms')."""
     from capjax.units import ureg
@@ -342,8 +354,10 @@ def _earlier(out: Path, stem: str, options: dict, resume: bool) -> dict[tuple[st
 def fit(
     inputs: list[Path] = typer.Argument(
         ...,
-        metavar="OBS...",
-        help="side-view contour file(s) (columns x,y, or frame,time_s,x_px,y_px, ...: a cell per frame), "
+        metavar="[SCENE.toml] OBS...",
+        help="optionally a scene file first (the forward model: flow or field, rest shape, bending, physical "
+        "units; see 'capjax run'), then "
+        "side-view contour file(s) (columns x,y, or frame,time_s,x_px,y_px, ...: a cell per frame), "
         "images or masks (.png, .tif, .npy, .npz: one cell each, need --pixel-size), or folders of them; "
         "see docs/guide/inverse.md 'Observations' and 'Many cells'",
     ),
@@ -388,7 +402,7 @@ def fit(
     ),
     rest: Rest = typer.Option(Rest.sphere, "--rest", help=_REST_HELP),
     flow: Flow = typer.Option(Flow.extensional, "--flow", help="imposed flow (uniaxial extension)"),
-    n: int = typer.Option(16, "--n", help=_N_HELP),
+    n: Optional[int] = typer.Option(None, "--n", help=_N_HELP + "; default 16, or the scene's [shape] n"),
     viscosity: Optional[float] = typer.Option(
         None, "--viscosity", help="outer viscosity mu in Pa s (with --strain-rate: E_s and G in uN/m)"
     ),
@@ -400,7 +414,12 @@ def fit(
         "--bending-modulus",
         help="bending modulus kappa_b held physically (J, or with a unit: '2e-19 J'), instead of --kappa-b",
     ),
-    free: str = typer.Option("Ca_f", "--free", help=_FREE_HELP + " (C is poorly determined by one shape)"),
+    free: Optional[str] = typer.Option(
+        None,
+        "--free",
+        help=_FREE_HELP + " (C is poorly determined by one shape; default Ca_f); with a scene file: "
+        "young_modulus or shear_modulus, optionally with C (default young_modulus)",
+    ),
     c: float = typer.Option(1.0, "--C", help=_C_HELP),
     start: Optional[list[str]] = typer.Option(
         None, "--start", metavar="NAME=V,...", help=_START_HELP + "; default the small-deformation estimate"
@@ -478,14 +497,48 @@ def fit(
     """
     import time
 
-    free_names = _parse_free(free)
-    starts = [{"C": c, **s} for s in _parse_starts(start)] or [{"C": c}]
+    scene_file, sc = None, None
+    if inputs and inputs[0].suffix.lower() == ".toml":
+        scene_file, inputs = inputs[0], inputs[1:]
+        if not inputs:
+            fail(f"{scene_file}: give the observations after the scene file (capjax fit SCENE.toml OBS...)")
+        given = [
+            name
+            for name, value, default in (
+                ("--rest", rest, Rest.sphere),
+                ("--viscosity", viscosity, None),
+                ("--strain-rate", strain_rate, None),
+                ("--viscosity-ratio", viscosity_ratio, 1.0),
+                ("--kappa-b", kappa_b, 0.0),
+                ("--bending-modulus", bending_modulus, None),
+                ("--C", c, 1.0),
+                ("--start", start, None),
+            )
+            if value != default and value != []
+        ]
+        if given:
+            fail(f"{given[0]}: the scene file {scene_file} gives the forward model; edit the scene instead")
+        sc = _fit_scene(scene_file)
+    if sc is not None:
+        from . import scenes
+
+        try:
+            capillary, viscosity, strain_rate, kappa_scene = scenes.forcing(sc)
+            free_names = scenes.free_names("young_modulus" if free is None else free, capillary)
+        except ValueError as e:
+            fail(f"{scene_file}: {e}" if not str(e).startswith("--") else str(e))
+        starts = None  # the scene's E_s and C (`scenes.scene_fit`)
+    else:
+        free_names = _parse_free("Ca_f" if free is None else free)
+        starts = [{"C": c, **s} for s in _parse_starts(start)] or [{"C": c}]
     _positive_or_none("--C", c)
     _positive_or_none("--viscosity", viscosity)
     _positive_or_none("--strain-rate", strain_rate)
     if (viscosity is None) != (strain_rate is None):
         fail("--viscosity and --strain-rate: give both (for E_s and G in uN/m) or neither")
     kappa_J = None if bending_modulus is None else _bending_modulus(bending_modulus)
+    if sc is not None:
+        kappa_J = kappa_scene
     if kappa_J is not None and kappa_b > 0:
         fail("--bending-modulus holds kappa_b physically and --kappa-b fixes kappa_b / (a^2 E_s): give one")
     if kappa_J is not None and strain_rate is None:
@@ -527,8 +580,19 @@ def fit(
     good = [k for k in cells if k.obs is not None]
     if not good:  # nothing to fit: the command's input is bad
         fail(cells[0].reason)
-    # a held bending modulus: the scene carries bending, its kappa_b-hat set per trial (`inverse.held`)
-    scene = _flow_scene(rest, n, viscosity_ratio, 1.0 if kappa_J is not None else kappa_b)
+    if sc is not None:
+        from . import scenes
+
+        try:
+            fit_of_scene = scenes.scene_fit(sc, n)
+        except ValueError as e:
+            fail(f"{scene_file}: {e}")
+        scene, starts = fit_of_scene.problem, [fit_of_scene.start]
+        if transient and sc.electric is not None:
+            fail("--transient: fits a transient in flow; a field scene's transient is not fitted yet")
+    else:
+        # a held bending modulus: the scene carries bending, its kappa_b-hat set per trial (`inverse.held`)
+        scene = _flow_scene(rest, 16 if n is None else n, viscosity_ratio, 1.0 if kappa_J is not None else kappa_b)
     stem = files[0].stem if single else BATCH_STEM
     names = [f"{stem}_fit.{ext}" for ext in ("json", "csv", "png")[: 3 if figure else 2]]
     _output_folder(out, names, overwrite or resume)
@@ -536,13 +600,14 @@ def fit(
     options = {
         "sigma_edge": sigma_edge,
         "axis": axis,
+        "scene": None if scene_file is None else str(scene_file),
         "view": view.value,
         "frame_interval": frame_interval,
         "first_frame_time": first_frame_time,
         "frame_times": frame_times,
         "rest": rest.value,
         "flow": flow.value,
-        "n": n,
+        "n": scene.n,
         "viscosity_Pa_s": viscosity,
         "strain_rate_per_s": strain_rate,
         "viscosity_ratio": viscosity_ratio,

@@ -64,14 +64,17 @@ def closest_on_arc(b, a, pr, py, lo=0.0, hi=np.pi, refine: int = 8):
     d2 = (pr[:, None] - gr[None, :]) ** 2 + (py[:, None] - gy[None, :]) ** 2
     th = grid[jnp.argmin(d2, axis=1)]
     cell = np.pi / (refine * n)
-    for _ in range(NEWTON_ITERATIONS):
+
+    def newton(_, th):
         (xr, xy), (dr, dy), (ddr, ddy) = meridian_curve(bs, as_, th)
         ur, uy = xr - pr, xy - py
         g = ur * dr + uy * dy
         h = dr**2 + dy**2 + ur * ddr + uy * ddy
         h = jnp.where(h > 0, h, dr**2 + dy**2)  # Gauss-Newton fallback where the distance is not convex
-        th = jnp.clip(th - jnp.clip(g / h, -cell, cell), lo, hi)
-    th = jax.lax.stop_gradient(th)
+        return jnp.clip(th - jnp.clip(g / h, -cell, cell), lo, hi)
+
+    # a loop, not unrolled: one copy of the step in the program (a quarter of its compile time)
+    th = jax.lax.stop_gradient(jax.lax.fori_loop(0, NEWTON_ITERATIONS, newton, th))
     (xr, xy), (dr, dy), _ = meridian_curve(b, a, th)
     speed = jnp.sqrt(dr**2 + dy**2)
     nr, ny = -dy / speed, dr / speed

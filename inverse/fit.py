@@ -45,12 +45,14 @@ from .derivative import (
 )
 from .driver import checked_starts, lm_runner, multistart
 from .held import fit_holding_bending
-from .noise import DEFAULT_NOISE
+from .noise import CORRELATION_FACTOR_LIMIT, DEFAULT_NOISE, residual_correlation_factor
 from .observe import Observation
 from .problems import AbstractFitProblem
 from .result import FitResult, fitted_shape
 from .steady import UNSTABLE_RATE, Steady, WarmStart, implicit_steady, steady_growth_rate
 from .uncertainty import Uncertainty
+
+STRUCTURED_CHI2 = 2.0  # with a given sigma_edge, a chi2/(M-k) above this is a misfit the noise does not explain
 
 
 def small_deformation_start(obs: Observation, scene: AbstractFitProblem, C: float = 1.0) -> dict[str, float]:
@@ -178,8 +180,10 @@ def fit(
     - `correlated_noise`: multiply the covariance by f^2, f = `residual_correlation_factor` of
       the residuals at the estimate. Default (None): where f > CORRELATION_FACTOR_LIMIT (f is
       always reported). The defaults are `noise.DEFAULT_NOISE`'s, shared with `capjax fit`.
-    - Parameters not in `free` are score-tested at the estimate (`noise.ScoreTest`, one extra
-      forward-mode Jacobian); a fixed value the data contradict is named in a warning.
+    - Parameters not in `free` are score-tested at the estimate where the residuals are structured
+      (correlation factor above `CORRELATION_FACTOR_LIMIT`, or chi2/(M-k) > `STRUCTURED_CHI2` with a
+      given sigma_edge; `noise.ScoreTest`, one extra forward-mode Jacobian); a fixed value the data
+      contradict is named in a warning.
     - `restarts`: LM is restarted from where it stopped (fresh trust region) while the
       Gauss–Newton step there exceeds `GN_STEP_LIMIT` standard errors; the result is
       flagged not converged if it still does.
@@ -246,7 +250,15 @@ def fit(
     growth = steady_growth_rate(scene, theta, st_fit.state) if implicit and ok else math.nan
     wall = time.perf_counter() - t0
     values = {k: float(theta[i]) for i, k in enumerate(names)}
-    fixed = _fixed_columns(scene, names, free, theta, data, st_fit, m_obs) if ok else None
+    # the score test where the residuals are structured (f above its limit, or a chi2 the given noise
+    # does not explain): a wrong fixed parameter leaves a smooth misfit along the whole contour, and
+    # with independent residuals there is no structure for a freed parameter to remove
+    rho_fit = np.asarray(best.rho)[:m_obs]
+    chi2_r = float(np.sum(rho_fit**2)) / max(m_obs - len(free), 1)
+    structured = residual_correlation_factor(rho_fit) > CORRELATION_FACTOR_LIMIT or (
+        obs.sigma_given and chi2_r > STRUCTURED_CHI2
+    )
+    fixed = _fixed_columns(scene, names, free, theta, data, st_fit, m_obs) if ok and structured else None
     unc = Uncertainty.at_estimate(
         best,
         free,
@@ -260,6 +272,11 @@ def fit(
     )
     if fixed is not None:
         unc.score_test["wall_s"] = fixed[2]
+    elif ok and len(free) < len(names) and not structured:
+        unc.notes.append(
+            "no score test of the fixed parameters: the residuals are not structured (correlation factor "
+            f"<= {CORRELATION_FACTOR_LIMIT:g}), nothing for a freed parameter to remove"
+        )
     elif ok and len(free) < len(names):
         unc.notes.append("no score test of the fixed parameters: Newton from the estimate's steady state failed")
     if ok and not obs.view.describes(st_fit.r, st_fit.y):

@@ -32,6 +32,7 @@ scaled like the observation) or its meridian section.
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -88,9 +89,17 @@ class ObservedPoints(eqx.Module):
         return jnp.sum(self.weights > 0)
 
 
+@jax.jit
+def _points_residuals(r_nodes, y_nodes, points: ObservedPoints) -> Float[Array, " m"]:
+    return points.view.residuals(r_nodes, y_nodes, points.r, points.y, points.weights, points.sigma)
+
+
 def observation_residuals(r_nodes, y_nodes, obs) -> Float[Array, " m"]:
-    """`residuals` against an `inverse.observe.Observation` (or `ObservedPoints`) in its view."""
-    return obs.view.residuals(r_nodes, y_nodes, obs.r, obs.y, obs.weights, obs.sigma)
+    """`residuals` against an `inverse.observe.Observation` (or `ObservedPoints`) in its view: one
+    compiled program per view and size, also when called outside a jit (an eager misfit would dispatch
+    its few hundred small operations one by one)."""
+    points = obs if isinstance(obs, ObservedPoints) else ObservedPoints.of(obs)
+    return _points_residuals(jnp.asarray(r_nodes), jnp.asarray(y_nodes), points)
 
 
 def misfit(r_nodes, y_nodes, obs) -> Float[Array, ""]:

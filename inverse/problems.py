@@ -102,6 +102,10 @@ class AbstractFitProblem(eqx.Module):
         return float(capjax.deformation(jnp.asarray(self.rest_r), jnp.asarray(self.rest_y)))
 
 
+# a rest shape: 'sphere', 'discocyte', ('p2', epsilon), an observed shape or (r, y) arrays
+RestShape = str | tuple | Observation
+
+
 def _rest_shape(rest, n):
     if isinstance(rest, str):
         if rest == "sphere":
@@ -128,7 +132,7 @@ class ExtensionalFlowScene(AbstractFitProblem):
 
     @classmethod
     def create(
-        cls, rest="sphere", n: int = 16, viscosity_ratio: float = 1.0, bending=None, **controls
+        cls, rest: "RestShape" = "sphere", n: int = 16, viscosity_ratio: float = 1.0, bending=None, **controls
     ) -> "ExtensionalFlowScene":
         """`rest`: 'sphere', 'discocyte', ('p2', epsilon), an `Observation` or (r, y) arrays;
         `controls`: the solve controls of the scene (`t1`, `options`: a `SolveOptions`, ...)."""
@@ -160,7 +164,7 @@ class FieldScene(AbstractFitProblem):
     def create(
         cls,
         electric,
-        rest="discocyte",
+        rest: "RestShape" = "discocyte",
         n: int = 16,
         viscosity_ratio: float = 1.0,
         bending=None,

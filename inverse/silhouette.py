@@ -45,6 +45,7 @@ _GRID = 16  # grid points per mode for the extremes of y, refined by Newton
 _GAUSS = 64  # Gauss-Legendre points per unit of N for the silhouette's volume
 
 
+@jax.jit
 def extremes(a: Float[Array, " n1"]) -> tuple[Array, Array]:
     r"""$(\theta_t,\theta_b)$: the angles of the largest and smallest height $y(\theta)$ (the cosine
     coefficients `a`), from a grid then Newton on $y'=0$, without gradient."""
@@ -55,16 +56,15 @@ def extremes(a: Float[Array, " n1"]) -> tuple[Array, Array]:
     (_, y), _, _ = meridian_curve(zero, a, grid)
     cell = np.pi / (_GRID * n)
 
-    def refine(th, sign):
-        for _ in range(NEWTON_ITERATIONS):
-            _, (_, dy), (_, ddy) = meridian_curve(zero, a, th)
-            step = jnp.where(sign * ddy < 0, dy / ddy, 0.0)  # Newton toward the maximum of sign * y
-            th = jnp.clip(th - jnp.clip(step, -cell, cell), 0.0, np.pi)
-        return th
+    sign = jnp.asarray([1.0, -1.0])  # Newton toward the maximum of sign * y: the top, then the bottom
 
-    top = refine(grid[jnp.argmax(y)][None], 1.0)[0]
-    bottom = refine(grid[jnp.argmin(y)][None], -1.0)[0]
-    return top, bottom
+    def newton(_, th):
+        _, (_, dy), (_, ddy) = meridian_curve(zero, a, th)
+        step = jnp.where(sign * ddy < 0, dy / jnp.where(ddy == 0, 1.0, ddy), 0.0)
+        return jnp.clip(th - jnp.clip(step, -cell, cell), 0.0, np.pi)
+
+    th = jax.lax.fori_loop(0, NEWTON_ITERATIONS, newton, jnp.stack([grid[jnp.argmax(y)], grid[jnp.argmin(y)]]))
+    return th[0], th[1]
 
 
 def _gauss(n: int, lo, hi):
@@ -84,6 +84,7 @@ def volume_and_centroid(b, a, top, bottom) -> tuple[Array, Array]:
     return vol, -np.pi * jnp.sum(w * r**2 * y * dy) / vol
 
 
+@jax.jit
 def frame(b, a) -> tuple[Array, Array, tuple[Array, Array]]:
     r"""The observation's normalisation of the shape: $\lambda=(4\pi/3V_s)^{1/3}$ and the silhouette
     solid's centroid $y_c$ (the shape $\lambda(r, y-y_c)$ has a silhouette of volume $4\pi/3$ centred

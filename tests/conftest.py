@@ -36,6 +36,8 @@ def pytest_collection_modifyitems(config, items):
     """The longest files first (the notebooks run in subprocesses for minutes), so that with
     `-n 2 --dist loadscope` no worker is left with one of them at the end. loadscope keeps a file's
     tests on one worker (its module fixtures and compiled functions are shared), except that each
-    test class is a scope of its own: the notebooks are one class each (tests/test_notebooks.py)."""
+    test class is a scope of its own: the notebooks are one class each (tests/test_notebooks.py).
+    `--no-loadscope-reorder` (pyproject's addopts) keeps this order: by default xdist sorts the scopes
+    by their number of tests, which put the one-test notebook classes last, one after another."""
     first = ("test_notebooks.py", "test_small_deformation.py")
     items.sort(key=lambda item: next((i for i, f in enumerate(first) if item.path.name == f), len(first)))

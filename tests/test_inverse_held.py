@@ -11,6 +11,7 @@ import pytest
 
 import capjax
 import inverse
+from inverse import fit as F
 from inverse import observe as O
 
 KAPPA_J = 2e-19  # a red cell's bending modulus (Evans & Skalak 1980: 1.8-2e-19 J)
@@ -53,8 +54,8 @@ def test_held_bending_needs_a_scene_with_bending():
 def test_fit_with_held_bending_does_not_depend_on_the_assumed_modulus():
     """Truth: Ca_f = 0.02 (E_s = 20 uN/m) with kappa_b = 2e-19 J (kappa-hat = beta Ca_f = 6.25e-4),
     N = 16, 140 noisy contour points. Fitted at N = 12 from Ca_f = 0.01 and 0.04 (E_s assumed 40 and
-    10 uN/m): both give the truth's E_s within 3 standard errors and each other's within 1e-3 of one
-    (the LM tolerance, 1e-4 relative, is far below the standard error of ~1 %)."""
+    10 uN/m): both give the truth's E_s within 3 standard errors and each other's within twice the LM
+    tolerance (rtol 1e-4 on the log-parameters; measured 1.0e-5, the se being 0.35 %)."""
     truth = inverse.ExtensionalFlowScene.create("sphere", 16, bending=capjax.Bending(1.0))
     truth = truth.with_physical_bending(KAPPA_J, MU * RATE, A_UM)
     st = eqx.filter_jit(lambda th, sc: inverse.steady_state(sc, th))(jnp.asarray([0.02, 1.0]), truth)
@@ -63,7 +64,7 @@ def test_fit_with_held_bending_does_not_depend_on_the_assumed_modulus():
     obs = O.meridian_from_contour(O.contour_from_arrays(x, y, "um"), 0.02)
     scene = inverse.ExtensionalFlowScene.create("sphere", 12, bending=capjax.Bending(1.0))
     fits = [
-        inverse.fit(
+        F.fit(
             obs,
             scene,
             free=("Ca_f",),
@@ -77,6 +78,6 @@ def test_fit_with_held_bending_does_not_depend_on_the_assumed_modulus():
     es = [f.physical["E_s"]["value"] for f in fits]
     se = fits[0].physical["E_s"]["rel_stderr"]
     assert all(f.success for f in fits)
-    assert abs(es[0] / es[1] - 1.0) < 1e-3 * se
+    assert abs(es[0] / es[1] - 1.0) < 2e-4
     assert abs(es[0] / 20.0 - 1.0) < 3 * se
     assert any("bending modulus held at 2e-19 J" in n for n in fits[0].notes)

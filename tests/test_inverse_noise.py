@@ -292,7 +292,8 @@ def test_a_wrong_fixed_C_fails_the_score_test_and_the_right_one_passes():
             res = inverse.fit.fit(obs, scene12, free=("Ca_f",), starts=[{"C": 1.0}])
         assert res.success, res.summary()
         said = [str(w.message) for w in caught if "the data contradict the fixed C = 1" in str(w.message)]
-        assert res.score_test["contradicted"] is contradicted and bool(said) is contradicted, res.summary()
+        # C = 1: the residuals are independent (f ~ 1), so the score test is not even run (a note says so)
+        assert res.score_test.get("contradicted", False) is contradicted and bool(said) is contradicted, res.summary()
         assert not res.noise["sigma_given"] and res.noise["scaled_by_residuals"]
         assert "edge noise estimated from the residuals" in res.summary()
 
