@@ -1,7 +1,10 @@
 """Bias of the old observation model (the meridian section) on side-view images of a dimpled RBC,
 against the silhouette model (issue 15).
 
-    python benchmarks/silhouette_bias.py [--draws 2] [--pixels 0.1,0.34] [--cases rbc_ac]
+    python benchmarks/silhouette_bias.py [--draws 2] [--pixels 0.1,0.34] [--cases rbc_ac] [--at-truth]
+
+`--at-truth` fits nothing: it reports each view's misfit of the truth's noise-free side view at the
+truth's own shape, and the cell radius each view gives (seconds; `reports/silhouette_at_truth.md`).
 
 The truth is the steady shape of `benchmarks/inverse_recovery.py`'s case (the paper's RBC in the AC
 field, discocyte, C = 10, kappa_b = 1e-3, Ca_e = 0.5, N = 48, cached in
@@ -103,6 +106,36 @@ def run(cases, pixels, draws, db) -> None:
                     print(key, db[key], flush=True)
 
 
+def at_truth(cases, pixels) -> str:
+    """Without fitting: each view's misfit of the truth's own rendered side view (noise-free, draw -1)
+    at the truth's shape, and the radius each view gives the cell. The section model misses the outline
+    by the hidden dimple and takes the silhouette solid's radius for the cell's."""
+    import jax.numpy as jnp
+
+    from inverse import misfit, views
+
+    truth_db = rec._load()
+    lines = [
+        "| case | px (µm) | view | rms distance at the truth (px) | max (px) | cell radius error |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name in cases:
+        spec = rec.case_spec(name)
+        r, y = rec.truth_shape(spec, truth_db)
+        for px in pixels:
+            cal = rec.calibration(spec, px, r, y, truth_db)
+            for view in (views.Section(), views.Silhouette()):
+                obs = observe(spec, px, r, y, 0.0, -1, cal["meridian_points"], view)
+                d = np.asarray(misfit.observation_residuals(jnp.asarray(r), jnp.asarray(y), obs))
+                d = d / np.sqrt(np.maximum(obs.weights, 1e-300)) * obs.sigma * obs.radius_um / px
+                a = obs.radius_um * view.radius_ratio(r, y) / spec["radius_um"] - 1.0
+                lines.append(
+                    f"| {name} | {px} | {view.name} | {np.sqrt(np.mean(d**2)):.3f} | {np.max(np.abs(d)):.3f} | "
+                    f"{100 * a:+.2f} % |"
+                )
+    return "\n".join(lines) + "\n"
+
+
 def report(cases, pixels, db) -> str:
     lines = [
         "# Silhouette against section on side views of a dimpled RBC (issue 15)",
@@ -148,8 +181,20 @@ def main() -> None:
     ap.add_argument("--pixels", default="0.1,0.34")
     ap.add_argument("--cases", default="rbc_ac")
     ap.add_argument("--report-only", action="store_true")
+    ap.add_argument("--at-truth", action="store_true", help="no fits: each view's misfit and radius at the truth")
     a = ap.parse_args()
     cases, pixels = a.cases.split(","), [float(p) for p in a.pixels.split(",")]
+    if a.at_truth:
+        text = at_truth(cases, pixels)
+        out = DOC.with_name("silhouette_at_truth.md")
+        out.write_text(
+            "# The two views at the truth of the paper's RBC in the AC field (issue 15)\n\n"
+            f"Written by `benchmarks/silhouette_bias.py --at-truth` on {date.today()}, {platform.machine()}. The "
+            "truth's noise-free side view (a silhouette, as a camera records it) against the truth's own shape "
+            "in each view: what the old (section) model gets wrong before any fit.\n\n" + text
+        )
+        print(text)
+        return
     db = _load()
     if not a.report_only:
         run(cases, pixels, a.draws, db)
