@@ -8,6 +8,7 @@ from pathlib import Path
 _CACHE = os.environ.setdefault("CAPJAX_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".cache" / "jax"))
 
 import jax  # noqa: E402
+import pytest  # noqa: E402
 
 from capjax.cache import enable_compilation_cache  # noqa: E402
 
@@ -41,3 +42,17 @@ def pytest_collection_modifyitems(config, items):
     by their number of tests, which put the one-test notebook classes last, one after another."""
     first = ("test_notebooks.py", "test_small_deformation.py")
     items.sort(key=lambda item: next((i for i, f in enumerate(first) if item.path.name == f), len(first)))
+
+
+@pytest.fixture
+def no_fit_compile(monkeypatch):
+    """Fail if `capjax fit` gets as far as building its model or compiling a solve: for the tests
+    that bad input is refused before any compile."""
+    from inverse import fit, scenes, series
+
+    def refuse(*a, **k):
+        raise AssertionError("compiled before the input was validated")
+
+    monkeypatch.setattr(fit, "_lm_runner", refuse)
+    monkeypatch.setattr(series, "fit_series", refuse)
+    monkeypatch.setattr(scenes, "scene_fit", refuse)

@@ -13,7 +13,6 @@ from typer.testing import CliRunner
 import capjax
 from capjax import cli
 from capjax.units import EPS0
-from inverse import fit as F
 from inverse import scenes
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
@@ -63,15 +62,6 @@ def test_bad_free_names_are_refused(free, match):
         scenes.free_names(free, "Ca_f")
 
 
-@pytest.fixture
-def no_compile(monkeypatch):
-    def refuse(*a, **k):
-        raise AssertionError("compiled before the input was validated")
-
-    monkeypatch.setattr(F, "_lm_runner", refuse)
-    monkeypatch.setattr(scenes, "scene_fit", refuse)  # not even the model is built
-
-
 @pytest.mark.parametrize(
     "scene, extra, match",
     [
@@ -83,13 +73,13 @@ def no_compile(monkeypatch):
         ("missing.toml", (), "no such scene file"),
     ],
 )
-def test_bad_scene_fits_are_refused_before_any_compile(tmp_path, no_compile, scene, extra, match):
+def test_bad_scene_fits_are_refused_before_any_compile(tmp_path, no_fit_compile, scene, extra, match):
     res = runner.invoke(cli.app, ["fit", str(EXAMPLES / scene), str(CONTOUR), *extra, "--out", str(tmp_path)])
     assert res.exit_code == 2, res.output
     assert match in " ".join(res.output.split()), res.output
 
 
-def test_a_scene_without_observations_is_refused(tmp_path, no_compile):
+def test_a_scene_without_observations_is_refused(tmp_path, no_fit_compile):
     res = runner.invoke(cli.app, ["fit", str(EXAMPLES / "rbc_ac_physical.toml"), "--out", str(tmp_path)])
     assert res.exit_code == 2 and "give the observations after the scene file" in res.output
 

@@ -11,8 +11,7 @@ from typer.testing import CliRunner
 
 from capjax import cli
 from capjax.geometry import shapes
-from inverse import fit as F
-from inverse import observe, series, synthetic
+from inverse import observe, synthetic
 
 runner = CliRunner()
 
@@ -49,15 +48,6 @@ def test_tiff_stack_pages_are_frames(tmp_path, views, dtype):
     assert len(observe.read_image_frames(tmp_path / "one.png")) == 1  # any other image: one frame
 
 
-@pytest.fixture
-def no_compile(monkeypatch):
-    def refuse(*a, **k):
-        raise AssertionError("compiled before the input was validated")
-
-    monkeypatch.setattr(F, "_lm_runner", refuse)
-    monkeypatch.setattr(series, "fit_series", refuse)
-
-
 @pytest.mark.parametrize(
     "extra, match",
     [
@@ -70,7 +60,7 @@ def no_compile(monkeypatch):
         (("--first-frame-time", "1 ms"), "--first-frame-time: needs --frame-interval"),
     ],
 )
-def test_bad_stack_time_stamps_are_refused_before_any_compile(tmp_path, views, no_compile, extra, match):
+def test_bad_stack_time_stamps_are_refused_before_any_compile(tmp_path, views, no_fit_compile, extra, match):
     path = _stack(tmp_path / "stack.tif", views)
     args = [str(path), "--pixel-size", "0.2", "--sigma-edge", "0.01", "--strain-rate", "100", "--viscosity", "1e-3"]
     res = runner.invoke(cli.app, ["fit", *args, "--transient", *extra, "--out", str(tmp_path / "o")])
@@ -78,7 +68,7 @@ def test_bad_stack_time_stamps_are_refused_before_any_compile(tmp_path, views, n
     assert re.search(match, " ".join(res.output.split())), res.output
 
 
-def test_bad_view_is_refused(tmp_path, views, no_compile):
+def test_bad_view_is_refused(tmp_path, views, no_fit_compile):
     path = _stack(tmp_path / "stack.tif", views)
     res = runner.invoke(cli.app, ["fit", str(path), "--pixel-size", "0.2", "--view", "top"])
     assert res.exit_code == 2 and "--view" in res.output
