@@ -37,22 +37,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from capjax.geometry.meridian import centroid, geometry
-
 from .curve import closest_points as closest_points
 from .curve import meridian_coefficients as meridian_coefficients
 from .curve import meridian_curve as meridian_curve
-from .views import AbstractView, Section, Silhouette
-
-
-def centred(r: Float[Array, " n1"], y: Float[Array, " n1"]):
-    """The meridian shifted so that its volume centroid is at y = 0."""
-    return r, y - centroid(geometry(r, y))
-
-
-def residuals(r_nodes, y_nodes, obs_r, obs_y, weights, sigma, view: AbstractView = Section()) -> Float[Array, " m"]:
-    r"""$\rho_i=\sqrt{w_i}\,d_i/\sigma$ for the observed points (units of a) in `view`; see the module doc."""
-    return view.residuals(r_nodes, y_nodes, obs_r, obs_y, weights, sigma)
+from .views import AbstractView, Silhouette
 
 
 def padded_size(m: int, minimum: int = 64) -> int:

@@ -98,12 +98,11 @@ def signed_distance(b, a, pr, py, top, bottom) -> Float[Array, " m"]:
     r"""Signed distance (positive outside) of the points $(p_r\ge0, p_y)$ from the half outline
     (caps and arc) of the silhouette of the coefficients `(b, a)` with extremes `(top, bottom)`."""
     _, d_arc, e_arc = closest_on_arc(b, a, pr, py, top, bottom)
-    (rt, yt), _, _ = meridian_curve(b, a, top[None])
-    (rb, yb), _, _ = meridian_curve(b, a, bottom[None])
-    d_top, d_bot = py - yt[0], yb[0] - py
-    inf = jnp.inf
-    e_top = jnp.where(pr <= jax.lax.stop_gradient(rt[0]), jnp.abs(d_top), inf)
-    e_bot = jnp.where(pr <= jax.lax.stop_gradient(rb[0]), jnp.abs(d_bot), inf)
+    (re, ye), _, _ = meridian_curve(b, a, jnp.stack([top, bottom]))  # the caps' ends
+    d_top, d_bot = py - ye[0], ye[1] - py
+    re = jax.lax.stop_gradient(re)
+    e_top = jnp.where(pr <= re[0], jnp.abs(d_top), jnp.inf)
+    e_bot = jnp.where(pr <= re[1], jnp.abs(d_bot), jnp.inf)
     return jnp.where((e_top < e_arc) & (e_top <= e_bot), d_top, jnp.where(e_bot < e_arc, d_bot, d_arc))
 
 
