@@ -68,13 +68,15 @@ def fail(message: str, code: int = EXIT_BAD_INPUT) -> NoReturn:
     raise typer.Exit(code)
 
 
-def _load_scene(path: Path, n: int | None = None):
+def _load_scene(path: Path, n: int | None = None, solver: str | None = None):
     from .scene import Scene
 
     try:
         scene = Scene.from_toml(path)
         if n is not None:
             scene = scene.replace(shape={"n": n})
+        if solver is not None:
+            scene = scene.replace(run={"solver": solver})
     except ValueError as e:
         fail(str(e))
     return scene
@@ -94,6 +96,11 @@ def run(
     scene_file: Path = typer.Argument(..., metavar="SCENE", help="scene file (TOML); see docs/guide/scenes.md"),
     out: Path = typer.Option(Path("out"), "--out", "-o", help="output folder: writes OUT/NAME.nc (and OUT/NAME.png)"),
     n: Optional[int] = typer.Option(None, "--n", help="override the scene's number of intervals N (even, 8..256)"),
+    solver: Optional[str] = typer.Option(
+        None,
+        "--solver",
+        help="override the scene's run.solver: auto (by the stiffness at the start), tsit5, ros34pw2, kvaerno5, euler",
+    ),
     progress: Optional[bool] = typer.Option(
         None,
         "--progress/--no-progress",
@@ -116,7 +123,7 @@ def run(
     """
     if resume and overwrite:
         fail("--resume continues OUT/NAME.nc and --overwrite replaces it: give one of them")
-    scene = _load_scene(scene_file, n)
+    scene = _load_scene(scene_file, n, solver)
     from .run import output_path, run_scene
 
     nc, png = output_path(scene, out), out / f"{scene.name}.png"
@@ -142,6 +149,11 @@ def run(
     typer.echo(f"status: {res.status} -- {res.diagnosis}")
     if res.segments == 0 and resume:
         typer.echo("nothing to resume: the stored run has already finished")
+    rho = ds.attrs.get("stiffness_spectral_radius")
+    typer.echo(
+        f"solver: {ds.attrs.get('solver')}"
+        + ("" if rho is None else f" (auto: spectral radius {rho:.3g} per {scene.time_unit} at the start)")
+    )
     typer.echo(
         f"t_final = {res.t_final:.4g} {scene.time_unit}, steps = {ds.attrs['num_steps']}, segments = {res.segments} "
         f"(compiles after the first segment {res.compiles_after_first_segment}), "

@@ -431,7 +431,8 @@ def _run_scene(
         rec = None
         todo = times
     scales = None if scene.physical is None else dict(scene.physical.scales)
-    options = scene.run.solve_options()
+    # "auto": the solver from the stiffness at the rest shape (the same choice when a run is resumed)
+    options, stiffness = scene.run.solve_options().resolve(model)
     stages = options.stages
 
     status, steps, evals, k = Status.running, prev_steps, prev_evals, 0
@@ -453,6 +454,8 @@ def _run_scene(
             "diagnosis": status.message if diagnosis is None else diagnosis,
             **({} if floor is None else floor.attrs()),
             "t_final": t_now,
+            "solver": options.solver_name,
+            **({} if stiffness is None else {"stiffness_spectral_radius": stiffness}),
             "num_steps": steps,
             "num_vector_field_evaluations": evals,
             "evaluations_note": f"nominal: ({stages} stages + 1 steady-state check) per step, +2 per segment "

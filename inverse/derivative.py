@@ -4,7 +4,8 @@ r"""How the steady shape is differentiated in the parameters: the derivative met
   differentiated), then Newton on the steady problem and the implicit-function derivative
   (`inverse.steady.implicit_steady`); the only method with continuation (`warm=WarmStart(...)`).
 * `ForwardTrajectory()`: differentiate through the diffrax trajectory in forward mode
-  (`diffrax.ForwardMode`, the natural choice for a Jacobian with two columns).
+  (`diffrax.ForwardMode`, the natural choice for a Jacobian with two columns), both tangents
+  in one pass whose Jacobian `jax.linearize` keeps (`inverse.tangents.jacobian_in_primal`).
 * `ReverseTrajectory()`: through the trajectory in reverse mode (`RecursiveCheckpointAdjoint`).
 
 `steady_state(scene, theta, method)` returns the steady meridian by the chosen method,
@@ -17,6 +18,7 @@ The names `"implicit"`, `"forward"`, `"reverse"` belong to the edge (a command l
 """
 
 import abc
+from collections.abc import Callable
 from typing import ClassVar
 
 import diffrax
@@ -29,6 +31,7 @@ from capjax.cache import SOURCES, StoredFunction
 from . import misfit as _misfit
 from .problems import AbstractFitProblem
 from .steady import Steady, WarmStart, implicit_steady, trajectory_steady
+from .tangents import jacobian_in_primal
 
 FAILED_RESIDUAL = 1.0e3  # residual (in noise units) returned where the forward solve failed
 
@@ -63,10 +66,16 @@ class AbstractTrajectoryDerivative(AbstractDerivative):
     def adjoint(self) -> diffrax.AbstractAdjoint:
         """The diffrax adjoint of the trajectory."""
 
+    @abc.abstractmethod
+    def tangents(self, solve: Callable) -> Callable:
+        """`solve(theta, scene)` as `steady` differentiates it (`inverse.tangents.jacobian_in_primal`
+        for forward mode, unchanged for reverse mode)."""
+
     def steady(self, scene: AbstractFitProblem, theta, warm: WarmStart | None = None) -> Steady:
         if warm is not None:
             raise ValueError(f"warm: only method 'implicit' uses a warm start, got method {self.name!r}")
-        return trajectory_steady(scene, theta, self.adjoint())
+        adjoint = self.adjoint()
+        return self.tangents(lambda th, sc: trajectory_steady(sc, th, adjoint))(theta, scene)
 
 
 class ForwardTrajectory(AbstractTrajectoryDerivative):
@@ -78,6 +87,11 @@ class ForwardTrajectory(AbstractTrajectoryDerivative):
     def adjoint(self) -> diffrax.AbstractAdjoint:
         return diffrax.ForwardMode()
 
+    def tangents(self, solve: Callable) -> Callable:
+        # all parameter tangents in one pass, the Jacobian kept by jax.linearize (LM applies it twice
+        # a step; a solve's linearisation would re-run the trajectory each time)
+        return jacobian_in_primal(solve)
+
 
 class ReverseTrajectory(AbstractTrajectoryDerivative):
     """Reverse mode through the trajectory (`diffrax.RecursiveCheckpointAdjoint`)."""
@@ -87,6 +101,9 @@ class ReverseTrajectory(AbstractTrajectoryDerivative):
 
     def adjoint(self) -> diffrax.AbstractAdjoint:
         return diffrax.RecursiveCheckpointAdjoint()
+
+    def tangents(self, solve: Callable) -> Callable:
+        return solve
 
 
 DERIVATIVES = {c.name: c for c in (ImplicitSteady, ForwardTrajectory, ReverseTrajectory)}

@@ -15,8 +15,9 @@ Residuals: every frame's misfit of `inverse.misfit` (normal distances to the spe
 interpolant, arc-length weighted, in units of that frame's noise), concatenated; each frame is
 centred on its own volume centroid (the simulation removes the drift of the centroid).
 Derivative: forward mode through the diffrax trajectory (`diffrax.ForwardMode`, one pass for
-the two parameter tangents); the solve stops on the same failure events as `capjax.simulate`
-and a failed trial step gets the constant residual `FAILED_RESIDUAL`, so LM rejects it.
+the parameter tangents, whose Jacobian LM's `jax.linearize` keeps: `inverse.tangents`); the
+solve stops on the same failure events as `capjax.simulate` and a failed trial step gets the
+constant residual `FAILED_RESIDUAL`, so LM rejects it.
 
 Scenes with a membrane charge state (non-periodic field scenes) are refused: their charging
 runs on its own clock, which the rescaling would distort.
@@ -44,6 +45,7 @@ from .fit import small_deformation_start
 from .observe import Observation
 from .problems import AbstractFitProblem
 from .result import FitResult, fitted_shape
+from .tangents import jacobian_in_primal
 from .uncertainty import Uncertainty
 
 
@@ -129,7 +131,8 @@ def _series_runner(idx: tuple[int, ...], max_steps: int, rtol: float, atol: floa
         )
         return rho, (ok, r[-1], y[-1])
 
-    return lm_runner(fn, rtol, atol, max_steps)
+    # the free parameters' tangents in one pass, the Jacobian kept by LM's jax.linearize
+    return lm_runner(jacobian_in_primal(fn), rtol, atol, max_steps)
 
 
 def fit_series(

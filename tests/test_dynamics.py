@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import capjax
-from capjax.integrate import SolveOptions, simulate, solver_from_name
+from capjax.integrate import Ros34PW2, SolveOptions, simulate, solver_from_name
 
 
 def _model(n=12, ca=0.02, C=1.0, shape="sphere", law=None, lam=1.0, bending=None, conserve_volume=False):
@@ -72,14 +72,20 @@ def test_fixed_step_euler_baseline_agrees():
     assert abs(d_e - d_t) < 3e-3 * abs(d_t)
 
 
-def _check_gradient_of_deformation(n: int, t1: float, adjoint, differentiate):
+def _check_gradient_of_deformation(n: int, t1: float, adjoint, differentiate, solver=None, rtol=1e-10, h_rel=1e-4):
     """The derivative of D(t1) in (Ca_f, C) = (0.02, 2) by `differentiate` (jax.jacfwd or jax.grad)
-    through `adjoint`, against central differences with h = 1e-4 relative: truncation ~1e-8, solver
-    noise at rtol 1e-10 ~1e-10 / h = 1e-6 relative: assert 1e-4."""
+    through `adjoint`, against central differences with h = `h_rel` relative: at the defaults truncation
+    ~1e-8, solver noise at rtol 1e-10 ~1e-10 / h = 1e-6 relative: assert 1e-4."""
 
     def d_of(params):
         ca, c = params
-        options = SolveOptions(steady_tol=None, rtol=1e-10, atol=1e-12, max_steps=4000)
+        options = SolveOptions(
+            solver=diffrax.Tsit5() if solver is None else solver,
+            steady_tol=None,
+            rtol=rtol,
+            atol=1e-2 * rtol,
+            max_steps=4000,
+        )
         traj = simulate(_model(n, ca, C=c), t1, None, options=options, adjoint=adjoint)
         return capjax.deformation(traj.state_final.r, traj.state_final.y)
 
@@ -87,7 +93,7 @@ def _check_gradient_of_deformation(n: int, t1: float, adjoint, differentiate):
     grad = jax.jit(differentiate(d_of))(p)
     f = jax.jit(d_of)
     for k in range(2):
-        h = 1e-4 * p[k]
+        h = h_rel * p[k]
         e = jnp.zeros(2).at[k].set(h)
         fd = (f(p + e) - f(p - e)) / (2 * h)
         assert np.isfinite(float(grad[k]))
@@ -97,6 +103,13 @@ def _check_gradient_of_deformation(n: int, t1: float, adjoint, differentiate):
 def test_forward_mode_gradient_of_deformation_matches_central_differences():
     # the fits' mode: jax.jacfwd through diffrax.ForwardMode, N = 8, t = 10
     _check_gradient_of_deformation(8, 10.0, diffrax.ForwardMode(), jax.jacfwd)
+
+
+@pytest.mark.slow  # 80 s, nearly all compiling the tangent of the W-step (its Jacobian branch and stage loop)
+def test_forward_mode_gradient_through_rosenbrock_w_steps():
+    # the Rosenbrock-W solver (its Jacobian held constant under differentiation: a W-method's order does not
+    # depend on it), N = 8 to t = 0.5 at rtol 1e-8; h = 1e-3: truncation ~1e-6, solver noise 1e-8/h = 1e-5.
+    _check_gradient_of_deformation(8, 0.5, diffrax.ForwardMode(), jax.jacfwd, Ros34PW2(), rtol=1e-8, h_rel=1e-3)
 
 
 @pytest.mark.slow  # minutes of compiling the reverse pass; the default suite checks forward mode (above)

@@ -40,7 +40,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from capjax import cli
-from capjax.integrate.options import SOLVERS
+from capjax.integrate.options import AUTO, SOLVERS
 from capjax.io import netcdf
 from capjax.scene import CHARGING, KNOWN, ElectricSpec, FlowSpec, MembraneSpec, ShapeSpec
 
@@ -79,6 +79,7 @@ def _reached(*args, **kwargs):
 STUBBED = (  # the compiled steps and solvers the stub replaces
     ("capjax.run", "_snapshot"),
     ("capjax.run", "_integrate_segment"),
+    ("capjax.integrate.stiffness", "_power_iteration"),  # the stiffness estimate of run.solver = "auto"
     ("inverse.fit", "multistart"),  # the fits' Levenberg-Marquardt runs, after their checks
     ("inverse.series", "multistart"),
     ("inverse.design", "_solve"),  # the designs' solve, after their checks
@@ -330,7 +331,7 @@ CHOICES = {
     ("shape", "kind"): ShapeSpec.KINDS,
     ("membrane", "law"): MembraneSpec.LAWS,
     ("flow", "kind"): FlowSpec.KINDS,
-    ("run", "solver"): tuple(SOLVERS),
+    ("run", "solver"): (AUTO, *SOLVERS),
     ("electric", "charging"): tuple(CHARGING),
     ("electric", "omega_unit"): ElectricSpec.OMEGA_UNITS,
 }

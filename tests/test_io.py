@@ -69,6 +69,8 @@ def test_run_writes_a_file_plain_xarray_opens_with_the_resolved_scene(full):
     assert attrs["capjax_version"] == capjax.__version__
     assert attrs["status"] == "end_time" and "end time" in attrs["diagnosis"]
     assert attrs["num_steps"] > 0 and attrs["num_vector_field_evaluations"] > 7 * attrs["num_steps"]
+    # run.solver = "auto" (the default): a drop of tension 0.2 at N = 16 is not stiff, and the estimate is kept
+    assert attrs["solver"] == "tsit5" and 0 < attrs["stiffness_spectral_radius"] < 3.0 / 0.1
     assert attrs["segments"] == 4 and attrs["wall_time_s"] > 0
     assert 0 < attrs["error_estimate_spectral_tail"] < 1  # N = 16 under-resolves the flattened drop: ~0.2
     # the drop flattens: D < 0 and growing in size

@@ -55,8 +55,12 @@ def test_drop_taylor(lam):
 
 # C = 10 is stiff (area modulus 5.5 E_s): explicit Tsit5 then runs at its stability
 # limit, where the step-size controller leaves velocity noise of about atol * (stiff rate)
-# ~ 1e-7 > the steady tolerance 2e-8, so it never stops. Implicit Kvaerno5 is steady in ~25 steps.
-@pytest.mark.parametrize("C, solver", [(1.0, "tsit5"), (10.0, "kvaerno5")])
+# ~ 1e-7 > the steady tolerance 2e-8, so it never stops. The Rosenbrock-W Ros34PW2 and the implicit
+# Kvaerno5 (Newton on a dense Jacobian every step: minutes of compile, hence slow) are steady.
+@pytest.mark.parametrize(
+    "C, solver",
+    [(1.0, "tsit5"), (10.0, "ros34pw2"), pytest.param(10.0, "kvaerno5", marks=pytest.mark.slow)],
+)
 def test_skalak_capsule(C, solver):
     nu = C / (1 + C)
     expected = 7.5 * (2 + nu)

@@ -7,8 +7,11 @@ from .options import FirstStepPID as FirstStepPID
 from .options import SolveOptions as SolveOptions
 from .options import solver_from_name as solver_from_name
 from .options import solver_name as solver_name
+from .rosenbrock import Ros34PW2 as Ros34PW2
 from .solve import Trajectory as Trajectory
 from .solve import simulate as simulate
 from .solve import timed as timed
 from .status import EVENTS as EVENTS
 from .status import Status as Status
+from .stiffness import StiffnessRule as StiffnessRule
+from .stiffness import spectral_radius as spectral_radius

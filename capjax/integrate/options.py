@@ -3,8 +3,9 @@ r"""How a solve is carried out: the solver, its tolerances, the stopping events'
 One `SolveOptions` is accepted by `simulate`, by the segments of `capjax run`, and by the fits
 and designs of `inverse`, instead of the same dozen keywords passed through every layer
 (diffrax passes `PIDController(rtol=...)` and `SaveAt(...)` the same way). The solver is a
-diffrax solver instance; the names of the TOML/CLI edge (`"tsit5"`, `"kvaerno5"`, `"euler"`)
-become one through `solver_from_name`.
+diffrax solver instance, or a `stiffness.StiffnessRule` that picks one per model from its stiffness
+at the start (`SolveOptions.resolve`); the names of the TOML/CLI edge (`"auto"`, `"tsit5"`,
+`"ros34pw2"`, `"kvaerno5"`, `"euler"`) become one through `solver_from_name`.
 """
 
 from __future__ import annotations
@@ -16,25 +17,35 @@ from jaxtyping import Array, Float
 
 from .._checks import check_integer, check_range
 from .events import VOLUME_LIMIT
+from .rosenbrock import Ros34PW2
+from .stiffness import StiffnessRule, spectral_radius
 
 # the names the scene files and the command line accept, and the solver each stands for
-SOLVERS = {"tsit5": diffrax.Tsit5, "kvaerno5": diffrax.Kvaerno5, "euler": diffrax.Euler}
+SOLVERS = {"tsit5": diffrax.Tsit5, "ros34pw2": Ros34PW2, "kvaerno5": diffrax.Kvaerno5, "euler": diffrax.Euler}
 # vector-field evaluations per step counted for each solver (its explicit stages; an implicit
 # solver's Newton iterations come on top)
-_STAGES = {diffrax.Tsit5: 6, diffrax.Kvaerno5: 5, diffrax.Euler: 1}
+_STAGES = {diffrax.Tsit5: 6, Ros34PW2: 4, diffrax.Kvaerno5: 5, diffrax.Euler: 1}
 # the largest step budget: beyond it a run is hours of steps of a collapsed step size
 MAX_STEPS = 10**9
 
 
-def solver_from_name(name: str) -> diffrax.AbstractSolver:
-    """The diffrax solver a scene file or the command line names."""
+# the edge name of the choice by stiffness (`StiffnessRule`)
+AUTO = "auto"
+
+
+def solver_from_name(name: str) -> diffrax.AbstractSolver | StiffnessRule:
+    """The diffrax solver a scene file or the command line names (`"auto"`: the choice by stiffness)."""
+    if name == AUTO:
+        return StiffnessRule()
     if name not in SOLVERS:
-        raise ValueError(f"solver: must be one of {tuple(SOLVERS)}, got {name!r}")
+        raise ValueError(f"solver: must be one of {(AUTO, *SOLVERS)}, got {name!r}")
     return SOLVERS[name]()
 
 
-def solver_name(solver: diffrax.AbstractSolver) -> str:
+def solver_name(solver: diffrax.AbstractSolver | StiffnessRule) -> str:
     """The edge name of `solver` (its class name in lower case for a solver without one)."""
+    if isinstance(solver, StiffnessRule):
+        return AUTO
     for name, cls in SOLVERS.items():
         if type(solver) is cls:
             return name
@@ -69,8 +80,10 @@ class SolveOptions(eqx.Module):
     **Fields:**
 
     - `solver`: a diffrax solver (`diffrax.Tsit5()`, explicit adaptive, the default;
-      `diffrax.Kvaerno5()`, implicit, for stiff membranes; `diffrax.Euler()`, the paper's
-      fixed-step scheme, kept as a baseline). A non-adaptive solver steps by `dt0`.
+      `Ros34PW2()`, the Rosenbrock–W solver for stiff membranes, its Jacobian kept across steps;
+      `diffrax.Kvaerno5()`, implicit with Newton iterations; `diffrax.Euler()`, the paper's
+      fixed-step scheme, kept as a baseline), or a `StiffnessRule` (`"auto"`), which `resolve` turns
+      into one of the first two for a given model. A non-adaptive solver steps by `dt0`.
     - `rtol`, `atol`: the PID step-size controller's tolerances.
     - `dt0`: the first step (default $10^{-3}t_1$), or the fixed step of a non-adaptive solver.
     - `max_steps`: the step budget, in [1, `MAX_STEPS`].
@@ -81,7 +94,7 @@ class SolveOptions(eqx.Module):
       volume drift, in (0, 1].
     """
 
-    solver: diffrax.AbstractSolver = diffrax.Tsit5()
+    solver: diffrax.AbstractSolver | StiffnessRule = diffrax.Tsit5()
     rtol: float = 1e-6
     atol: float = 1e-8
     dt0: float | None = None
@@ -92,10 +105,10 @@ class SolveOptions(eqx.Module):
     volume_limit: float = VOLUME_LIMIT
 
     def __check_init__(self):
-        if not isinstance(self.solver, diffrax.AbstractSolver):
+        if not isinstance(self.solver, (diffrax.AbstractSolver, StiffnessRule)):
             raise TypeError(
-                f"solver: must be a diffrax solver (e.g. diffrax.Tsit5()), got {self.solver!r}; "
-                f"names {tuple(SOLVERS)} go through solver_from_name"
+                f"solver: must be a diffrax solver (e.g. diffrax.Tsit5()) or a StiffnessRule, got {self.solver!r}; "
+                f"names {(AUTO, *SOLVERS)} go through solver_from_name"
             )
         check_range("rtol", self.rtol, 1e-14, 1.0)
         check_range("atol", self.atol, 0.0, 1.0, lo_open=True)
@@ -110,13 +123,36 @@ class SolveOptions(eqx.Module):
         if not self.adaptive and self.dt0 is None:
             raise ValueError("dt0: the fixed-step Euler baseline needs an explicit time step")
 
+    def resolve(self, model, state=None) -> tuple["SolveOptions", float | None]:
+        """These options with the solver `StiffnessRule` chooses for `model` (from its Jacobian's spectral
+        radius at `state`, the rest shape by default), and that estimate; unchanged (and None) for a given
+        solver. Call it outside any trace: the estimate is a compiled program of its own."""
+        if not isinstance(self.solver, StiffnessRule):
+            return self, None
+        rho = spectral_radius(model, state)
+        return eqx.tree_at(lambda o: o.solver, self, self.solver.choose(rho, self.rtol)), rho
+
+    def _concrete(self) -> diffrax.AbstractSolver:
+        if isinstance(self.solver, StiffnessRule):
+            raise ValueError("solver: 'auto' is chosen per model: call options.resolve(model) before solving")
+        return self.solver
+
+    @property
+    def configured_solver(self) -> diffrax.AbstractSolver:
+        """The solver as the solve uses it: a Rosenbrock–W solver's retry test takes the controller's tolerances."""
+        solver = self._concrete()
+        if isinstance(solver, Ros34PW2):
+            return eqx.tree_at(lambda s: (s.rtol, s.atol), solver, (self.rtol, self.atol))
+        return solver
+
     @property
     def adaptive(self) -> bool:
-        return isinstance(self.solver, diffrax.AbstractAdaptiveSolver)
+        # both solvers a StiffnessRule chooses from are adaptive
+        return isinstance(self.solver, (diffrax.AbstractAdaptiveSolver, StiffnessRule))
 
     @property
     def stages(self) -> int:
-        return stages(self.solver)
+        return stages(self._concrete())
 
     @property
     def solver_name(self) -> str:
@@ -132,4 +168,4 @@ class SolveOptions(eqx.Module):
         return FirstStepPID(rtol=self.rtol, atol=self.atol, first_step=jnp.asarray(first_step))
 
 
-__all__ = ["MAX_STEPS", "SOLVERS", "FirstStepPID", "SolveOptions", "solver_from_name", "solver_name", "stages"]
+__all__ = ["AUTO", "MAX_STEPS", "SOLVERS", "FirstStepPID", "SolveOptions", "solver_from_name", "solver_name", "stages"]

@@ -22,6 +22,7 @@ from . import events
 from .floor import SteadyFloor, applies, measure
 from .options import SolveOptions
 from .status import Status, stack_mask
+from .stiffness import StiffnessRule
 
 
 class Trajectory(eqx.Module):
@@ -92,7 +93,7 @@ def solve_with_events(
     dt0 = None if options.adaptive else dt0
     return diffrax.diffeqsolve(
         diffrax.ODETerm(vf),
-        options.solver,
+        options.configured_solver,
         t0,
         t1,
         dt0,
@@ -127,6 +128,14 @@ def simulate(
     options = SolveOptions() if options is None else options
     check_range("t1", t1, 0.0, None, lo_open=True)
     state0 = model.initial_state() if state0 is None else state0
+    if isinstance(options.solver, StiffnessRule):
+        try:
+            options, _ = options.resolve(model, state0)
+        except jax.errors.ConcretizationTypeError:
+            raise ValueError(
+                "solver: 'auto' estimates the stiffness of a concrete model: call options.resolve(model) "
+                "outside the jit and pass the options it returns"
+            ) from None
     ts = jnp.asarray([] if saveat is None else saveat, dtype=jnp.float64)
     dt0 = 1e-3 * t1 if options.dt0 is None else options.dt0
     save = diffrax.SaveAt(ts=ts if ts.size else None, t1=True)

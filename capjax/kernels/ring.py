@@ -24,6 +24,7 @@ from __future__ import annotations
 import functools
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -76,15 +77,42 @@ def _closed(m: Array, p: Array, n: int, kmax: int) -> Array:
     return jnp.stack(out, -1)
 
 
-def lambda_integrals(m: Float[Array, "..."], p: Float[Array, "..."], n: int, kmax: int) -> Float[Array, "... k"]:
-    r"""$\Lambda_{n,k}(m)$ for $k=0..k_{max}$; `p` must equal $1-m$ but be computed without cancellation."""
-    if n not in (1, 3, 5) or not (0 <= kmax <= (n + 3) // 2):
-        raise ValueError(f"lambda_integrals: unsupported (n, kmax) = ({n}, {kmax})")
+def _lambda_values(m: Array, p: Array, n: int, kmax: int) -> Array:
     small = m < _SWITCH
     m_s = jnp.where(small, m, 0.0)
     m_c = jnp.where(small, 0.75, m)
     p_c = jnp.where(small, 0.25, p)
     return jnp.where(small[..., None], _series(m_s, n, kmax), _closed(m_c, p_c, n, kmax))
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(2, 3))
+def _lambda_with_rule(m: Array, p: Array, n: int, kmax: int) -> Array:
+    return _lambda_values(m, p, n, kmax)
+
+
+@_lambda_with_rule.defjvp
+def _lambda_with_rule_jvp(n, kmax, primals, tangents):
+    # d Lambda_{n,k}/dm = n/2 (Lambda_{n+2,k} - Lambda_{n+2,k+1}) (differentiate under the integral,
+    # sin^2 = 1 - cos^2); dm = -dp where the closed form runs on p (m >= 1/2: p keeps the precision).
+    # The coefficients depend on the primal only: each tangent costs one product, where JAX's
+    # derivative of the series and the polynomials cost 6-14 evaluations (benchmarks/reports/gradient_cost.md)
+    m, p = primals
+    dm, dp = tangents
+    hi = _lambda_values(m, p, n + 2, kmax + 1)
+    dm = jnp.where(m < _SWITCH, dm, -dp)
+    return _lambda_values(m, p, n, kmax), 0.5 * n * (hi[..., :-1] - hi[..., 1:]) * dm[..., None]
+
+
+def lambda_integrals(m: Float[Array, "..."], p: Float[Array, "..."], n: int, kmax: int) -> Float[Array, "... k"]:
+    r"""$\Lambda_{n,k}(m)$ for $k=0..k_{max}$; `p` must equal $1-m$ but be computed without cancellation.
+
+    Derivative (n = 1, 3: the single layer's): $d\Lambda_{n,k}/dm=\frac n2(\Lambda_{n+2,k}-\Lambda_{n+2,k+1})$
+    by a custom JVP; n = 5 (no closed form of $\Lambda_{7,k}$ here) keeps JAX's derivative."""
+    if n not in (1, 3, 5) or not (0 <= kmax <= (n + 3) // 2):
+        raise ValueError(f"lambda_integrals: unsupported (n, kmax) = ({n}, {kmax})")
+    if n == 5:
+        return _lambda_values(m, p, n, kmax)
+    return _lambda_with_rule(m, p, n, kmax)
 
 
 def ring_integrals_w(m, p, a, n: int, kmax: int) -> Float[Array, "... k"]:

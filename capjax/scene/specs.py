@@ -273,7 +273,7 @@ class RunSpec:
 
     t_end: float = 100.0
     save_every: float = 5.0
-    solver: str = "tsit5"
+    solver: str = "auto"  # chosen per model from its stiffness (`integrate.StiffnessRule`)
     rtol: float = 1e-6
     atol: float = 1e-8
     dt: float | None = None

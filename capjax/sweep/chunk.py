@@ -87,7 +87,8 @@ def solve_chunk(chunk: Chunk, models: Sequence[CapsuleModel] | None = None, on_s
     b = len(todo)
     scene = chunk.cases[0].scene(chunk.scene)
     grid = boundaries(scene)
-    options = scene.run.solve_options()
+    # "auto": one solver for the batch, chosen by the stiffness of its first case
+    options, _ = scene.run.solve_options().resolve(models[0])
     stages = options.stages
     max_steps = scene.run.max_steps
     states: State = jax.tree.map(lambda *a: np.stack([np.asarray(x) for x in a]), *[m.initial_state() for m in models])

@@ -39,7 +39,7 @@ def problem_from_scene(scene) -> tuple[AbstractFitProblem, tuple[float, float]]:
             f"shear_modulus = {m.shear_modulus}"
         )
     model = scene.build()
-    controls = {"t1": float(scene.run.t_end), "options": scene.run.solve_options()}
+    controls = {"t1": float(scene.run.t_end), "options": scene.run.solve_options().resolve(model)[0]}
     rest = (jnp.asarray(model.rest.r), jnp.asarray(model.rest.y))
     if scene.electric is None:
         if scene.flow.kind != "extensional":
