@@ -1,6 +1,6 @@
 """Time-integration error against cost (vector-field evaluations, wall time), across solvers.
 
-    python benchmarks/error_vs_cost.py [--n 24] [--t-end 40] [--only tsit5 euler kvaerno5] [--write-only]
+    python benchmarks/error_vs_cost.py [--n 24] [--t-end 40] [--only tsit5 euler kvaerno5 ros34pw2] [--write-only]
 
 Scene: the main job (`examples/discocyte_extensional.toml`): Evans-Fung discocyte, Skalak
 C = 1, kappa_b = 1e-3, Ca_f = 0.1, lambda = 1, at a fixed N (default 24). Every run integrates
@@ -52,6 +52,7 @@ REF = ("tsit5", 1e-12)
 
 TSIT5_RTOLS = [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9]
 KVAERNO5_RTOLS = [1e-4]
+ROS34PW2_RTOLS = [1e-4, 1e-5, 1e-6, 1e-7, 1e-8]
 EULER_DTS = {
     "discocyte": [0.2, 0.15, 0.13, 0.125, 0.12, 0.1, 0.05, 0.02, 0.01, 0.005, 0.002],
     "dc": [0.3, 0.2, 0.15, 0.13, 0.1, 0.05, 0.02, 0.01],
@@ -97,7 +98,7 @@ def run(model, solver, p, t_end, save):
     if solver == "euler":
         kw = dict(dt0=p, max_steps=int(math.ceil(t_end / p)) + 10)
     else:
-        kw = dict(rtol=p, atol=1e-2 * p, max_steps=200000 if solver == "tsit5" else 1000, dt0=1e-3)
+        kw = dict(rtol=p, atol=1e-2 * p, max_steps=1000 if solver == "kvaerno5" else 200000, dt0=1e-3)
     options = SolveOptions(solver=solver_from_name(solver), steady_tol=None, **kw)
     fn = eqx.filter_jit(lambda m: simulate(m, t_end, save, options=options))
     t0 = time.perf_counter()
@@ -162,7 +163,7 @@ def main(argv=None):
     p.add_argument("--n", type=int, default=24)
     p.add_argument("--scene", choices=sorted(SCENES), default="discocyte")
     p.add_argument("--t-end", type=float, default=40.0)
-    p.add_argument("--only", nargs="*", default=["tsit5", "euler", "kvaerno5"])
+    p.add_argument("--only", nargs="*", default=["tsit5", "euler", "kvaerno5", "ros34pw2"])
     p.add_argument("--write-only", action="store_true")
     args = p.parse_args(argv)
     out = ROOT / "benchmarks" / "results"
@@ -196,6 +197,7 @@ def main(argv=None):
             + [("tsit5", r) for r in TSIT5_RTOLS] * ("tsit5" in args.only)
             + [("euler", d) for d in EULER_DTS[args.scene]] * ("euler" in args.only)
             + [("kvaerno5", r) for r in KVAERNO5_RTOLS] * ("kvaerno5" in args.only)
+            + [("ros34pw2", r) for r in ROS34PW2_RTOLS] * ("ros34pw2" in args.only)
         )
         for solver, prm in plan:
             key = key_of(solver, prm)
@@ -261,7 +263,7 @@ def table_rows(cache):
                 equiv=r["wall_s"] / (1e-3 * cache["meta"]["eval_ms"]),
             )
         )
-    order = {"tsit5": 0, "kvaerno5": 1, "euler": 2}
+    order = {"tsit5": 0, "ros34pw2": 1, "kvaerno5": 2, "euler": 3}
     rows.sort(key=lambda x: (order[x["r"]["solver"]], -x["r"]["param"]))
     return rows
 
@@ -341,7 +343,7 @@ def write(cache, args):
     ref = cache[key_of(*REF)]
     chk = cache.get(key_of("tsit5", 1e-9))
     lines = [
-        "# Time-integration error against cost: Tsit5, Kvaerno5 and the paper's fixed-step Euler",
+        "# Time-integration error against cost: Tsit5, Ros34PW2, Kvaerno5 and the paper's fixed-step Euler",
         "",
         f"`python benchmarks/error_vs_cost.py`, {meta['date']}, {meta['machine']} ({meta['cpus']} cores shared with "
         f"other jobs; load average {meta['load_start'][0]:.1f} at the start, "
@@ -503,6 +505,13 @@ def write(cache, args):
         "time (its nominal 5 evaluations per step hide all of this; see the evaluation equivalents). The implicit "
         "solver pays off only where the explicit one is stability-bound by orders of magnitude (C >= 50: "
         "`benchmarks/reports/stiff_matrix.md`).",
+        "- The Rosenbrock-W Ros34PW2 (2026-12-18, load 3-4, `capjax.integrate.rosenbrock`: 4 evaluations a step, "
+        "no Newton, its finite-difference Jacobian kept across steps) costs what Tsit5 costs on this non-stiff "
+        "job: 3.3 s at rtol = 1e-6 (398 steps, error 3.9e-7; Tsit5's rows were measured another day at load "
+        "8-10: 3.9 s; side by side, `benchmarks/reports/stiff_solver.md` gives 0.75x Tsit5's run time at this "
+        "N); its order 3 needs more steps at tight tolerances (1282 at 1e-8), and it reaches an error of 1e-4 "
+        "with the fewest evaluations (408 at rtol 1e-4). Its evaluation count is of the stages only: each "
+        "Jacobian it forms (8 in a run here) adds 2(N+1) + 2 = 52 evaluations in one batch, in the wall time.",
         "- Wall time follows evaluations for the explicit solvers (Euler's per-step overhead is lower: compare the "
         "evaluation equivalents), but the cores were shared (load 8-13), so wall ratios are only indicative.",
     ] * disco
@@ -532,7 +541,7 @@ def write(cache, args):
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.6))
-    style = {"tsit5": ("o-", "C0"), "kvaerno5": ("s-", "C2"), "euler": ("^-", "C3")}
+    style = {"tsit5": ("o-", "C0"), "ros34pw2": ("D-", "C1"), "kvaerno5": ("s-", "C2"), "euler": ("^-", "C3")}
     for solver, (mk, c) in style.items():
         pts = [x for x in rows if x["r"]["solver"] == solver and x["ok"]]
         if not pts:
@@ -545,7 +554,7 @@ def write(cache, args):
         a.axhline(1e-4, color="0.6", lw=0.8, ls="--")
         a.set_ylabel("relative error in D(T)")
         a.legend(fontsize=7)
-    ax[0].set_xlabel("vector-field evaluations (Kvaerno5: nominal)")
+    ax[0].set_xlabel("vector-field evaluations (Kvaerno5: nominal; Ros34PW2: stages)")
     ax[1].set_xlabel("wall time (s, compile excluded)")
     fig.suptitle(f"{SCENES[args.scene]}, N = {meta['n']}, T = {meta['t_end']:g}", fontsize=9)
     fig.tight_layout()
