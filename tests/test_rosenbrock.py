@@ -163,3 +163,68 @@ def test_spectral_radius_against_the_dense_jacobian():
         assert isinstance(picked, Ros34PW2 if rule.stiffness(rho, 1e-6) > rule.threshold else diffrax.Tsit5)
     assert isinstance(rule.choose(1.0 / rule.accuracy_step, 1e-6), diffrax.Tsit5)  # rho h_acc = 1
     assert isinstance(rule.choose(100.0 / rule.accuracy_step, 1e-6), Ros34PW2)  # rho h_acc = 100
+
+
+def _stiff_matrix_sphere():
+    import capjax
+
+    r, y = capjax.sphere(16)
+    return capjax.CapsuleModel.create(
+        r, y, capjax.Skalak.from_young(1.0, 10.0), capjax.Extensional(0.05), capjax.Bending(1e-3)
+    ), 1e-5
+
+
+def _main_job():
+    from pathlib import Path
+
+    from capjax.scene import Scene
+
+    scene = Scene.from_toml(Path(__file__).resolve().parents[1] / "examples" / "discocyte_extensional.toml")
+    scene = scene.replace(shape={"n": 24})
+    return scene.build(), scene.run.steady_tol
+
+
+@pytest.mark.parametrize(
+    "build",
+    [
+        _stiff_matrix_sphere,  # C = 10, N = 16 (benchmarks/reports/stiff_solver.md: 2.4e-5)
+        pytest.param(_main_job, marks=pytest.mark.slow),  # the main job at N = 24, steady_tol 1e-4 (2.6e-5)
+    ],
+)
+def test_same_steady_shape_as_tsit5(build):
+    """Both solvers to the same steady tolerance reach the same shape: two states with |dx/dt| < tol differ by
+    at most ~tol / (the slowest relaxation rate, >= 0.05 per t_H here): asserted 20 tol."""
+    import equinox as eqx
+
+    from capjax.integrate import SolveOptions, simulate
+
+    model, tol = build()
+    finals = []
+    for solver in (diffrax.Tsit5(), Ros34PW2()):
+        options = SolveOptions(solver=solver, steady_tol=tol, max_steps=20000)
+        traj = eqx.filter_jit(simulate)(model, 500.0, None, options=options)
+        assert traj.status() == "steady_state", (solver, traj.diagnosis())
+        finals.append(np.concatenate([np.asarray(traj.state_final.r), np.asarray(traj.state_final.y)]))
+    assert np.max(np.abs(finals[0] - finals[1])) < 20 * tol
+
+
+def test_a_stiff_scene_runs_on_the_w_solver_by_itself(tmp_path):
+    """`capjax run` with run.solver = "auto" (the default) on the stiff matrix's sphere at C = 100: the
+    estimate is above the rule's threshold, the W-solver is taken, and the run is steady (Tsit5 runs into its
+    step budget there: tests/test_stiff_matrix.py; N = 16 as in benchmarks/reports/stiff_solver.md)."""
+    from capjax import run as run_mod
+    from capjax.scene import Scene
+
+    scene = Scene.from_dict(
+        {
+            "scene": {"name": "stiff_sphere"},
+            "shape": {"kind": "sphere", "n": 16},
+            "membrane": {"law": "skalak", "C": 100.0, "kappa_b": 1e-3},
+            "flow": {"Ca_f": 0.05},
+            "run": {"t_end": 200.0, "save_every": 50.0, "steady_tol": 1e-5},
+        }
+    )
+    res = run_mod.run_scene(scene, tmp_path)
+    attrs = res.dataset.attrs
+    assert attrs["solver"] == "ros34pw2", attrs["stiffness_spectral_radius"]
+    assert res.status == "steady_state", res.diagnosis
