@@ -31,6 +31,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from stiff_matrix import traced  # benchmarks/ is on sys.path when the script runs
 
 from capjax.geometry import meridian
 from capjax.integrate import Ros34PW2, StiffnessRule, solver_from_name, spectral_radius
@@ -134,13 +135,6 @@ def scene_of(name: str) -> Scene:
     d = Scene.from_toml(ROOT / "examples" / f"{toml}.toml").resolved()
     d["nondimensional"].update(over, name=name)
     return Scene.from_resolved(d)
-
-
-def traced(model):
-    """Python-float parameters as arrays, so cases that differ in values only share a compiled solve."""
-    return jax.tree.map(
-        lambda x: jnp.asarray(x, dtype=jnp.float64) if isinstance(x, float) and not isinstance(x, bool) else x, model
-    )
 
 
 def _solve(model, options, t_end, ts):
