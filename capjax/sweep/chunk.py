@@ -23,6 +23,7 @@ import jax
 import numpy as np
 
 from ..capsule import CapsuleModel, State
+from ..integrate.rosenbrock import Ros34PW2
 from ..integrate.status import Status
 from ..io import netcdf
 from ..run import CompileCounter, boundaries, segment_status
@@ -87,8 +88,11 @@ def solve_chunk(chunk: Chunk, models: Sequence[CapsuleModel] | None = None, on_s
     b = len(todo)
     scene = chunk.cases[0].scene(chunk.scene)
     grid = boundaries(scene)
-    # "auto": one solver for the batch, chosen by the stiffness of its first case
-    options, _ = scene.run.solve_options().resolve(models[0])
+    # "auto": one solver for the batch, the stiff one if either end of the chunk is stiff (a sweep over C or N
+    # is stiffest at one end)
+    base = scene.run.solve_options()
+    ends = [base.resolve(m)[0] for m in (models[0], models[-1])]  # the padding repeats the last case
+    options = next((o for o in ends if isinstance(o.solver, Ros34PW2)), ends[0])
     stages = options.stages
     max_steps = scene.run.max_steps
     states: State = jax.tree.map(lambda *a: np.stack([np.asarray(x) for x in a]), *[m.initial_state() for m in models])
