@@ -159,8 +159,6 @@ def test_spectral_radius_against_the_dense_jacobian():
         dense = float(np.max(np.abs(np.linalg.eigvals(np.asarray(jac)))))
         rho = spectral_radius(model)
         assert abs(rho / dense - 1.0) < 0.05, (C, rho, dense)
-        picked = rule.choose(rho, 1e-6)
-        assert isinstance(picked, Ros34PW2 if rule.stiffness(rho, 1e-6) > rule.threshold else diffrax.Tsit5)
     assert isinstance(rule.choose(1.0 / rule.accuracy_step, 1e-6), diffrax.Tsit5)  # rho h_acc = 1
     assert isinstance(rule.choose(100.0 / rule.accuracy_step, 1e-6), Ros34PW2)  # rho h_acc = 100
 

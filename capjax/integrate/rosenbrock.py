@@ -147,11 +147,10 @@ class Ros34PW2(diffrax.AbstractAdaptiveSolver):
         return 3.0  # the embedded pair's orders 3 and 2: min + 1
 
     def init(self, terms, t0, t1, y0, args) -> JacobianState:
-        n = ravel_pytree(y0)[0].size
-        dtype = ravel_pytree(y0)[0].dtype
+        v0 = ravel_pytree(y0)[0]
         # too old to use: the first step forms the Jacobian
         return JacobianState(
-            jnp.zeros((n, n), dtype), jnp.zeros(n, dtype), jnp.asarray(self.refresh_every), jnp.asarray(0)
+            jnp.zeros((v0.size, v0.size), v0.dtype), jnp.zeros_like(v0), jnp.asarray(self.refresh_every), jnp.asarray(0)
         )
 
     def func(self, terms, t0, y0, args):
