@@ -36,6 +36,7 @@ from .geometry.shapes import evans_fung as evans_fung  # noqa: E402
 from .geometry.shapes import from_contour as from_contour  # noqa: E402
 from .geometry.shapes import legendre_p2 as legendre_p2  # noqa: E402
 from .geometry.shapes import sphere as sphere  # noqa: E402
+from .integrate import AccuracyTarget as AccuracyTarget  # noqa: E402
 from .integrate import Ros34PW2 as Ros34PW2  # noqa: E402
 from .integrate import SolveOptions as SolveOptions  # noqa: E402
 from .integrate import Status as Status  # noqa: E402

@@ -20,6 +20,7 @@ flow of a drop never stops and would sweep the nodes to the stagnation points.
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
@@ -60,6 +61,16 @@ class State(eqx.Module):
         if self.r.shape != self.y.shape:
             raise ValueError(f"State: r and y must have one shape, got {self.r.shape} and {self.y.shape}")
         self.charge = charge if charge is None or isinstance(charge, ChargeState) else jnp.asarray(charge)
+
+
+def resample_state(state: State, n: int) -> State:
+    r"""`state` on `n` intervals, every field on its spectral interpolant in the material parameter
+    $\theta$ (`geometry.spectral.resample`): $r$ odd about the poles, $y$ and the membrane charge
+    even. Refining is exact (the same interpolant, its new modes zero)."""
+    r = spectral.resample(state.r, ODD, n)
+    even = lambda f: spectral.resample(f, EVEN, n)  # noqa: E731
+    charge = None if state.charge is None else jax.tree.map(even, state.charge)
+    return State(r=r, y=even(state.y), charge=charge)
 
 
 class Bending(eqx.Module):

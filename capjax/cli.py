@@ -13,6 +13,7 @@ line and exit 1 (an `OSError`, e.g. a full disk, into exit 2 naming the path); `
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 from pathlib import Path
@@ -68,15 +69,19 @@ def fail(message: str, code: int = EXIT_BAD_INPUT) -> NoReturn:
     raise typer.Exit(code)
 
 
-def _load_scene(path: Path, n: int | None = None, solver: str | None = None):
+def _load_scene(path: Path, n: int | None = None, solver: str | None = None, accuracy: float | None = None):
     from .scene import Scene
 
     try:
         scene = Scene.from_toml(path)
+        if n is not None and (accuracy is not None or scene.run.accuracy is not None):
+            raise ValueError("--n: an accuracy-driven run (--accuracy or run.accuracy) chooses N; give one of them")
         if n is not None:
             scene = scene.replace(shape={"n": n})
         if solver is not None:
             scene = scene.replace(run={"solver": solver})
+        if accuracy is not None:
+            scene = scene.replace(run={"accuracy": accuracy})
     except ValueError as e:
         fail(str(e))
     return scene
@@ -101,6 +106,12 @@ def run(
         "--solver",
         help="override the scene's run.solver: auto (by the stiffness at the start), tsit5, ros34pw2, kvaerno5, euler",
     ),
+    accuracy: Optional[float] = typer.Option(
+        None,
+        "--accuracy",
+        help="shape accuracy (relative to the cell's size, 1e-10..0.1): capjax chooses N and the tolerances "
+        "and refines N during the run (overrides run.accuracy)",
+    ),
     progress: Optional[bool] = typer.Option(
         None,
         "--progress/--no-progress",
@@ -123,7 +134,7 @@ def run(
     """
     if resume and overwrite:
         fail("--resume continues OUT/NAME.nc and --overwrite replaces it: give one of them")
-    scene = _load_scene(scene_file, n, solver)
+    scene = _load_scene(scene_file, n, solver, accuracy)
     from .run import output_path, run_scene
 
     nc, png = output_path(scene, out), out / f"{scene.name}.png"
@@ -165,6 +176,13 @@ def run(
         f"volume drift = {float(last.volume_drift):.2e}, "
         f"error estimate = {ds.attrs['error_estimate_spectral_tail']:.1e}"
     )
+    if "accuracy_target" in ds.attrs:
+        a = ds.attrs
+        typer.echo(
+            f"accuracy: target {a['accuracy_target']:g}, estimate {a['accuracy_estimate']:.2g} "
+            f"({'reached' if a['accuracy_reached'] else 'NOT reached'}); N = {a['resolution_final']} at the end, "
+            f"refinements: {_refinements(a['refinements'])}"
+        )
     typer.echo(f"wrote {res.path}")
     if figure:
         from .io.figures import shape_figure
@@ -172,6 +190,14 @@ def run(
         shape_figure(ds, png, title=f"{scene.name}: {res.status}")
         typer.echo(f"wrote {png}")
     raise typer.Exit(EXIT_OK if res.ok else EXIT_NUMERICAL)
+
+
+def _refinements(text: str) -> str:
+    """`N 32 -> 48 at t = 4 (spectral tail 3e-4 > accuracy 1e-4), ...` from the result's JSON record."""
+    steps = json.loads(text)
+    if not steps:
+        return "none"
+    return ", ".join(f"N {r['from_n']} -> {r['n']} at t = {r['t']:.4g} ({r['reason']})" for r in steps)
 
 
 def _times(text: str | None, ds) -> list[float] | None:

@@ -23,6 +23,7 @@ exactly the steps the uninterrupted run takes.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import sys
 import time
@@ -38,9 +39,10 @@ import xarray as xr
 
 from . import __version__
 from .cache import EXPORT_LOAD_SPAN, EXPORT_LOADED, EXPORT_STORED, StoredFunction
-from .capsule import CapsuleModel, State
+from .capsule import CapsuleModel, State, resample_state
 from .diagnostics import snapshot
 from .integrate import floor as floor_test
+from .integrate.accuracy import RESOLUTION_STOPS, AccuracyTarget
 from .integrate.floor import SteadyFloor
 from .integrate.options import SolveOptions
 from .integrate.solve import Trajectory, solve_with_events
@@ -400,7 +402,8 @@ def _run_scene(
     path = None if out is None else output_path(scene, out if resume else output_folder(out))
     replacing = path is not None and path.exists() and not resume
     times = boundaries(scene)
-    model = scene.build()
+    target = scene.run.accuracy_target()
+    resolution = _Resolution(scene, target)
     prev_wall, prev_steps, prev_evals, prev_segments = 0.0, 0, 0, 0
     t_start = 0.0
     if resume:
@@ -411,6 +414,8 @@ def _run_scene(
         state, t_start, old_status = check_resumable(scene, old)
         prev_wall, prev_steps, prev_evals, prev_segments = _counters(old)
         rec = _Record(*netcdf.columns(old))
+        resolution.resumed(old.attrs)
+        model = resolution.model(state.r.shape[-1] - 1)
         finished = old_status not in (
             Status.running,
             Status.interrupted,
@@ -427,12 +432,13 @@ def _run_scene(
             return RunResult(old_status, told, old, path, state, t_start, 0, 0, 0, prev_wall)
         todo = times[times > t_start * (1 + 1e-12) + 1e-12]
     else:
+        model = resolution.model(resolution.start())
         state = model.initial_state()
         rec = None
         todo = times
     scales = None if scene.physical is None else dict(scene.physical.scales)
     # "auto": the solver from the stiffness at the rest shape (the same choice when a run is resumed)
-    options, stiffness = scene.run.solve_options().resolve(model)
+    options, stiffness = resolution.options.resolve(model)
     stages = options.stages
 
     status, steps, evals, k = Status.running, prev_steps, prev_evals, 0
@@ -472,8 +478,9 @@ def _run_scene(
             "compiles_note": COMPILES_NOTE,
             "wall_time_s": wall(),
             "error_estimate_spectral_tail": float(tail),
-            "rtol": scene.run.rtol,
-            "atol": scene.run.atol,
+            "rtol": options.rtol,
+            "atol": options.atol,
+            **resolution.attrs(rec, model.n),
             "output_design": "rewritten atomically (temporary file + rename) after segments, keeping output "
             f"below {io_fraction:.0%} of the wall time; resume with `capjax run SCENE --out DIR --resume`",
         }
@@ -497,27 +504,38 @@ def _run_scene(
         if rec is None:
             snap0 = _snapshot(model, state, _scalar(0.0))
             rec = _Record()
-            rec.append(0.0, _host(snap0), _host(state), segment_steps=0, wall_time=wall())
+            rec.append(0.0, _host(snap0), _host(state), segment_steps=0, wall_time=wall(), **resolution.column(model))
             flush(force=True)
         for t1 in todo:
-            dt0 = first_step(rec, t_now, t1)
-            seg = jax.block_until_ready(
-                _integrate_segment(model, state, _scalar(t_now), _scalar(t1), _scalar(dt0), options)
-            )
-            k += 1
-            n = int(seg.num_steps)
-            steps += n
-            evals += n * (stages + 1) + 2
-            reason = segment_status(seg)
-            if reason is None and steps >= scene.run.max_steps and t1 < times[-1]:
-                reason = Status.max_steps
-            new = _host(seg.state)
-            t_seg = float(seg.t) if np.isfinite(float(seg.t)) else t_now
-            if np.all(np.isfinite(new.r)) and np.all(np.isfinite(new.y)) and t_seg > t_now:
-                state, t_now = new, t_seg
-                rec.append(
-                    t_now, _host(_snapshot(model, state, _scalar(t_now))), state, segment_steps=n, wall_time=wall()
+            while True:
+                dt0 = first_step(rec, t_now, t1)
+                seg = jax.block_until_ready(
+                    _integrate_segment(model, state, _scalar(t_now), _scalar(t1), _scalar(dt0), options)
                 )
+                k += 1
+                n = int(seg.num_steps)
+                steps += n
+                evals += n * (stages + 1) + 2
+                reason = segment_status(seg)
+                if reason is None and steps >= scene.run.max_steps and t1 < times[-1]:
+                    reason = Status.max_steps
+                new = _host(seg.state)
+                t_seg = float(seg.t) if np.isfinite(float(seg.t)) else t_now
+                moved = np.all(np.isfinite(new.r)) and np.all(np.isfinite(new.y)) and t_seg > t_now
+                snap = _host(_snapshot(model, new, _scalar(t_seg))) if moved else None
+                finer = resolution.refine(model, rec, reason, snap, t_now, t_seg, n)
+                if finer is None:
+                    break
+                # the segment again from its start, on the finer mesh (its steps stay counted)
+                model = resolution.model(finer)
+                state = resample_state(state, finer)
+                rec = resample_record(rec, model)
+                options, stiffness = resolution.options.resolve(model)
+                stages = options.stages
+            if moved:
+                assert snap is not None  # computed for every state that moved
+                state, t_now = new, t_seg
+                rec.append(t_now, snap, state, segment_steps=n, wall_time=wall(), **resolution.column(model))
             if k == 1:
                 first_seg_compiles = cc.count
             if bar is not None:
@@ -534,6 +552,7 @@ def _run_scene(
             floor = end_floor(model, rec, options)
             if floor is not None and options.steady_tol is not None and floor.reached(options.steady_tol):
                 status, diagnosis = Status.steady_at_floor, floor.message(options.steady_tol)
+        diagnosis = resolution.diagnosis(status.message if diagnosis is None else diagnosis)
     except BaseException:
         status = Status.interrupted
         raise
@@ -565,6 +584,94 @@ def _run_scene(
         steady_floor=floor,
         steady_tol=options.steady_tol,
     )
+
+
+class _Resolution:
+    """The run's $N$: `shape.n`, or chosen and refined for `run.accuracy` (`integrate.accuracy`), with
+    the record of its refinements."""
+
+    def __init__(self, scene: Scene, target: AccuracyTarget | None):
+        self.scene, self.target = scene, target
+        options = scene.run.solve_options()
+        self.options = options if target is None else target.tolerances(options)
+        self.refinements: list[dict] = []
+        self.steps_discarded = 0
+        self.missed: str | None = None  # why the target was not reached at run.max_n
+
+    def model(self, n: int) -> CapsuleModel:
+        return (self.scene if n == self.scene.shape.n else self.scene.replace(shape={"n": n})).build()
+
+    def start(self) -> int:
+        if self.target is None:
+            return self.scene.shape.n
+        return self.target.start(lambda n: self.scene.replace(shape={"n": n}).shape.rest_shape())
+
+    def column(self, model: CapsuleModel) -> dict:
+        """The per-snapshot `resolution` column of an accuracy-driven run."""
+        return {} if self.target is None else {"resolution": model.n}
+
+    def refine(self, model: CapsuleModel, rec: "_Record", reason: Status | None, snap, t0, t1, steps) -> int | None:
+        """The finer $N$ to integrate the segment [t0, t1] again at, or None to keep it: a segment
+        is redone when it stopped on a resolution failure or its end state misses the target."""
+        if self.target is None:
+            return None
+        tail = math.nan
+        if snap is None or reason in RESOLUTION_STOPS:
+            why = f"the segment stopped: {reason or Status.nonfinite_state}"
+        else:
+            tail = float(snap.spectral_tail)
+            change = float(snap.volume_drift) - float(rec.column("volume_drift")[-1])
+            why = self.target.exceeded(tail, change, t1 - t0, self.scene.run.t_end)
+        if why is None:
+            return None
+        finer = self.target.refined(model.n, tail)
+        if finer is None:
+            self.missed = self.missed or f"{why} at t = {t1:.4g} with N = {model.n} (run.max_n)"
+            return None
+        self.refinements.append({"t": float(t0), "from_n": model.n, "n": finer, "reason": why})
+        self.steps_discarded += steps
+        return finer
+
+    def resumed(self, attrs) -> None:
+        """Carry on the refinement record of a resumed run."""
+        if self.target is not None and "refinements" in attrs:
+            self.refinements = json.loads(attrs["refinements"])
+            self.steps_discarded = int(attrs.get("steps_discarded", 0))
+
+    def attrs(self, rec: "_Record", n: int) -> dict:
+        if self.target is None:
+            return {}
+        estimate = self.target.estimate(rec.column("spectral_tail"), float(rec.column("volume_drift")[-1]))
+        return {
+            **self.target.attrs(),
+            "accuracy_estimate": estimate,
+            "accuracy_reached": int(estimate <= self.target.accuracy and self.missed is None),
+            "accuracy_note": "estimate: the largest spectral tail of the snapshots (each at the N it was "
+            "integrated at) or a third of the volume drift (integrate.accuracy)",
+            "resolution_final": n,
+            "refinements": json.dumps(self.refinements),
+            "steps_discarded": self.steps_discarded,
+        }
+
+    def diagnosis(self, text: str) -> str:
+        if self.missed is None or self.target is None:
+            return text
+        return f"{text}; the accuracy {self.target.accuracy:g} was not reached: {self.missed}"
+
+
+def resample_record(rec: "_Record", model: CapsuleModel) -> "_Record":
+    """The record with every stored state on `model`'s $N$ (`capsule.resample_state`) and its snapshot
+    there; the spectral tail and the columns that are not the snapshot's keep the values they had."""
+    cols = {k: np.stack(v) for k, v in rec.cols.items()}
+    ds = netcdf.from_columns(np.asarray(rec.times), cols, {})
+    out = _Record()
+    for i, t in enumerate(rec.times):
+        state = _host(resample_state(netcdf.read_state(ds, State, i), model.n))
+        snap = _host(_snapshot(model, state, _scalar(t)))
+        fresh = set(netcdf.snapshot_columns(snap)) | set(netcdf.state_columns(state))
+        kept = {k: v[i] for k, v in cols.items() if k not in fresh or k == "spectral_tail"}
+        out.append(t, snap, state, **kept)
+    return out
 
 
 def end_floor(model: CapsuleModel, rec: "_Record", options: SolveOptions) -> SteadyFloor | None:

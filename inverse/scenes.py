@@ -83,6 +83,7 @@ def forcing(scene: capjax.Scene) -> tuple[str, float | None, float | None, float
 
 def scene_fit(scene: capjax.Scene, n: int | None = None) -> SceneFit:
     """The fit problem of `scene` (at `n` intervals, default the scene's), built (`forcing` first)."""
+    scene.check_fixed_resolution("a fit")
     capillary, mu, rate, kappa_J = forcing(scene)
     shape = scene.shape if n is None else dataclasses.replace(scene.shape, n=n)
     rest = shape.rest_shape()

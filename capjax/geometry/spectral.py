@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 EVEN = 1
 ODD = -1
@@ -134,6 +134,17 @@ def evaluate(f: Float[Array, "... n1"], parity: int, theta: Float[Array, " q"]) 
     coef = f @ jnp.asarray(odd_coefficients_matrix(n)).T
     k = jnp.arange(1, n)
     return coef @ jnp.sin(k[:, None] * theta[None, :])
+
+
+def resample(f: Float[ArrayLike, "... n1"], parity: int, n: int) -> Float[Array, "... m1"]:
+    r"""The spectral interpolant of nodal values `f` (on $N$ intervals) at the nodes of `n` intervals.
+
+    Refining ($n>N$) is exact: the interpolant is unchanged and its new modes $N<k\le n$ are zero,
+    so resampling back to $N$ returns `f` to rounding. An odd field keeps its zeros at the poles."""
+    out = evaluate(jnp.asarray(f), parity, jnp.asarray(nodes(n)))
+    if parity == ODD:
+        out = out.at[..., 0].set(0.0).at[..., -1].set(0.0)
+    return out
 
 
 def cumulative_integral_even(f: Float[Array, "... n1"]) -> Float[Array, "... n1"]:

@@ -1,5 +1,6 @@
 """Time integration (diffrax), its options, the termination events and the run status."""
 
+from .accuracy import AccuracyTarget as AccuracyTarget
 from .events import VOLUME_LIMIT as VOLUME_LIMIT
 from .floor import SteadyFloor as SteadyFloor
 from .options import SOLVERS as SOLVERS

@@ -55,6 +55,7 @@ VARIABLES: dict[str, tuple[str, str]] = {
     "normal_field_in": ("normal electric field inside the membrane (amplitude in an AC periodic state)", "E_0"),
     "normal_field_out": ("normal electric field outside the membrane (amplitude in an AC periodic state)", "E_0"),
     "segment_steps": ("solver steps taken in the segment that ended at this time", "count"),
+    "resolution": ("meridian intervals N the snapshot was integrated at (an accuracy-driven run)", "count"),
     "wall_time": ("wall-clock time since the run started (summed over resumed sessions)", "s"),
 }
 

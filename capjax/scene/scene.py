@@ -149,6 +149,14 @@ class Scene:
             conserve_volume=self.run.conserve_volume,
         )
 
+    def check_fixed_resolution(self, what: str) -> None:
+        """A `ValueError` for an accuracy-driven scene (`run.accuracy`) given to `what`, which runs at `shape.n`."""
+        if self.run.accuracy is not None:
+            raise ValueError(
+                f"run.accuracy: {what} runs every model at the scene's shape.n = {self.shape.n}; the accuracy-driven "
+                "N is `capjax run`'s (remove run.accuracy, or choose N with a `capjax run --accuracy` first)"
+            )
+
     def replace(self, **tables: dict) -> Scene:
         """A copy with keys changed, by table: `scene.replace(shape={"n": 8}, run={"t_end": 40.0})`."""
         changes = {}

@@ -24,13 +24,14 @@ from typing import ClassVar
 
 import numpy as np
 
-from .._checks import check_intervals, check_range, renamed
+from .._checks import N_MAX, check_intervals, check_range, renamed
 from ..capsule import Bending, check_kinematic_factor
 from ..electrostatics.applied import ElectricField
 from ..electrostatics.charging import FullCharging, MembraneElectrics, SimplifiedCharging
 from ..flow.boundary_integral import resolve_viscosity_ratio
 from ..flow.farfield import AbstractFarField, Extensional, Quiescent
 from ..geometry import shapes
+from ..integrate.accuracy import AccuracyTarget
 from ..integrate.options import SolveOptions, solver_from_name
 from ..membrane.laws import AbstractMembraneLaw, ConstantTension, NeoHookean, Skalak
 
@@ -281,6 +282,8 @@ class RunSpec:
     max_steps: int = 20000
     volume_limit: float = 0.05  # stop as `volume_lost` beyond this relative volume drift
     conserve_volume: bool = False  # remove the net normal flux (`capsule.remove_net_flux`)
+    accuracy: float | None = None  # N (shape.n unused) and the tolerances from this shape accuracy
+    max_n: int = N_MAX  # the largest N an accuracy-driven run refines to
 
     MAX_SNAPSHOTS: ClassVar[int] = 100_000
 
@@ -294,11 +297,19 @@ class RunSpec:
                 f"(save_every >= {self.t_end / self.MAX_SNAPSHOTS:.3g})"
             )
         self.solve_options()
+        self.accuracy_target()
         if self.dt is not None and self.dt > self.t_end:
             raise ValueError(f"run.dt: got {self.dt:g}, more than run.t_end = {self.t_end:g}")
 
     def save_times(self) -> np.ndarray:
         return np.arange(self.save_every, self.t_end + 1e-12, self.save_every)
+
+    def accuracy_target(self) -> AccuracyTarget | None:
+        """The accuracy-driven resolution (`integrate.accuracy`), or None for a run at `shape.n`."""
+        if self.accuracy is None:
+            check_intervals("run.max_n", self.max_n)
+            return None
+        return AccuracyTarget(self.accuracy, max_n=self.max_n)
 
     def solve_options(self) -> SolveOptions:
         """The run's solver and limits (the scene file's solver name turned into the diffrax solver)."""

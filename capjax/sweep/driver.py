@@ -93,6 +93,7 @@ def sweep(
     if client is not None and (workers is not None or scheduler is not None):
         raise ValueError("sweep: give a client, or workers/scheduler to start one, not both")
     check_workers(workers, scheduler)
+    scene.check_fixed_resolution("a sweep")
     todo = cases(scene, vary)
     built, varying = check_cases(scene, todo)
     path = None

@@ -31,6 +31,7 @@ def problem_from_scene(scene) -> tuple[AbstractFitProblem, tuple[float, float]]:
     and its parameters: extensional flow (`ExtensionalFlowScene`, theta = (Ca_f, C)) or an
     electric field in a quiescent fluid (`FieldScene`, (Ca_e, C)). A ValueError names what
     cannot be continued (a law other than Skalak with E_s = 1, a field combined with a flow)."""
+    scene.check_fixed_resolution("continuation")
     m = scene.membrane
     if m.law != "skalak" or m.shear_modulus is not None or m.young_modulus != 1.0:
         raise ValueError(
