@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import time
@@ -88,7 +89,8 @@ def main(argv=None):
     p.add_argument("--scene", default=str(ROOT / "examples" / "discocyte_extensional.toml"))
     p.add_argument("--accuracy", type=float, default=1e-4)
     p.add_argument("--fixed", type=int, nargs="*", default=[48, 64, 96])
-    p.add_argument("--reference", type=int, default=96)
+    p.add_argument("--reference", type=int, default=96, help="N of the reference; 0: none (costs only)")
+    p.add_argument("--tag", default="", help="suffix of the report, results and figure names")
     args = p.parse_args(argv)
     base = Scene.from_toml(args.scene)
     acc = base.replace(run={"accuracy": args.accuracy})
@@ -97,7 +99,9 @@ def main(argv=None):
     results = ROOT / "benchmarks" / "results"
     results.mkdir(parents=True, exist_ok=True)
     ref_file = results / f"accuracy_driven_reference_{base.name}_N{args.reference}.json"
-    if ref_file.exists():
+    if args.reference == 0:
+        ref = None
+    elif ref_file.exists():
         ref = json.loads(ref_file.read_text())
     else:
         print(f"reference: N = {args.reference}, rtol 1e-8 ...", flush=True)
@@ -119,7 +123,7 @@ def main(argv=None):
     load1 = os.getloadavg()[0]
     table = []
     for name, r in rows:
-        worst, when, final = errors(r, ref)
+        worst, when, final = errors(r, ref) if ref is not None else (math.nan, math.nan, math.nan)
         table.append(
             {
                 "case": name,
@@ -129,7 +133,7 @@ def main(argv=None):
                 "err_final": final,
             }
         )
-    (results / "accuracy_driven.json").write_text(
+    (results / f"accuracy_driven{args.tag}.json").write_text(
         json.dumps({"scene": base.name, "accuracy": args.accuracy, "tolerances": tols, "rows": table}, indent=1)
     )
     lines = [
@@ -139,8 +143,12 @@ def main(argv=None):
         f"load {load0:.1f} -> {load1:.1f} (2 cores; {time.perf_counter() - t0:.0f} s for the runs below, one after "
         f"another in one process). Scene `{base.name}`; run.accuracy = {args.accuracy:g}; every run at rtol = "
         f"{tols['rtol']:g}, atol = {tols['atol']:g}, steady test {tols['steady_tol']:g} (what the accuracy asks for). "
-        f"Errors: largest node distance against N = {args.reference} at rtol 1e-8, over the common snapshots "
-        "(trajectory) and of the final state.",
+        + (
+            f"Errors: largest node distance against N = {args.reference} at rtol 1e-8, over the common snapshots "
+            "(trajectory) and of the final state."
+            if ref is not None
+            else "No reference run (costs only: errors nan)."
+        ),
         "",
         "| run | status | N at the end | refinements | steps (discarded) | run (s) | compile (s) | "
         "error, trajectory (at t) | error, final | estimate |",
@@ -155,7 +163,7 @@ def main(argv=None):
             f"| {row['run_s']:.1f} | {row['compile_s']:.1f} | {row['err_traj']:.1e} ({row['err_traj_t']:g}) "
             f"| {row['err_final']:.1e} | {est} |"
         )
-    report = ROOT / "benchmarks" / "reports" / "accuracy_driven.md"
+    report = ROOT / "benchmarks" / "reports" / f"accuracy_driven{args.tag}.md"
     report.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     try:
@@ -174,7 +182,7 @@ def main(argv=None):
         ax.set_title(f"{base.name}: accuracy {args.accuracy:g}")
         ax.legend(fontsize=8)
         fig.tight_layout()
-        fig.savefig(ROOT / "benchmarks" / "figures" / "accuracy_driven.png", dpi=120)
+        fig.savefig(ROOT / "benchmarks" / "figures" / f"accuracy_driven{args.tag}.png", dpi=120)
     except ImportError:
         pass
 

@@ -48,6 +48,7 @@ from .held import fit_holding_bending
 from .noise import CORRELATION_FACTOR_LIMIT, DEFAULT_NOISE, residual_correlation_factor
 from .observe import Observation
 from .problems import AbstractFitProblem
+from .resolution import under_resolution_warning
 from .result import FitResult, fitted_shape
 from .steady import UNSTABLE_RATE, Steady, WarmStart, implicit_steady, steady_growth_rate
 from .uncertainty import Uncertainty
@@ -284,6 +285,14 @@ def fit(
             f"the fitted shape is outside the {obs.view.name} model's assumptions (its height is not monotone "
             "between its highest and lowest points: a fold hides part of it in a side view); check the fit"
         )
+    sigma_fit_um = obs.sigma_edge_um if obs.sigma_given else unc.noise.get("sigma_edge_from_residuals_um", math.nan)
+    coarse = (
+        under_resolution_warning(st_fit.r, st_fit.y, scene.n, sigma_fit_um / obs.radius_um, m_obs)
+        if ok and math.isfinite(sigma_fit_um)
+        else None
+    )
+    if coarse is not None:
+        unc.warnings.append(coarse)
     if growth > UNSTABLE_RATE:
         unc.warnings.append(
             f"the fitted steady state is unstable (growth rate {growth:.3g}/t_H > {UNSTABLE_RATE:g}): "
