@@ -13,7 +13,8 @@ Many cells as one batch (one compile; optionally on Dask): `fit_many(observation
 Modules: `problems` (the fit problems), `steady` (the steady state and its implicit derivative),
 `derivative` (the derivative methods as objects), `misfit`, `noise`, `uncertainty`, `result`,
 `driver` (the Levenberg–Marquardt driver), `fit` (the steady fit), `batch` (many cells), `series` (the time-series
-fit), `conditions`, `design` and `design_check` (stiffness design and its check), `observe` and
+fit), `conditions`, `design` and `design_check` (stiffness design and its check), `robust_design`
+(the design averaged over a range of operating conditions, optax), `observe` and
 `synthetic` (observations),
 `continuation` (steady branches: damped Newton, pseudo-arclength, stability by symmetry class,
 folds and bifurcations; `capjax sweep --steady`), `report` (files of `capjax fit`),
@@ -36,6 +37,7 @@ from . import noise as noise
 from . import observe as observe
 from . import problems as problems
 from . import result as result
+from . import robust_design as robust_design
 from . import series as series
 from . import steady as steady
 from . import synthetic as synthetic
@@ -85,6 +87,13 @@ from .problems import AbstractFitProblem as AbstractFitProblem
 from .problems import ExtensionalFlowScene as ExtensionalFlowScene
 from .problems import FieldScene as FieldScene
 from .result import FitResult as FitResult
+from .robust_design import ConditionValues as ConditionValues
+from .robust_design import LogNormalRange as LogNormalRange
+from .robust_design import RobustDesignResult as RobustDesignResult
+from .robust_design import RobustObjective as RobustObjective
+from .robust_design import RobustOptions as RobustOptions
+from .robust_design import UniformRange as UniformRange
+from .robust_design import design_robust as design_robust
 from .series import Frames as Frames
 from .series import fit_series as fit_series
 from .series import series_residuals as series_residuals

@@ -270,6 +270,7 @@ def _read_cells(
     import warnings as _warnings
 
     from . import observe
+    from .views import view_from_name
 
     try:
         ax = float(axis)
@@ -290,7 +291,7 @@ def _read_cells(
                     for k, img in enumerate(pages):
                         where = str(f) if len(pages) == 1 else f"{f} (page {k})"
                         try:
-                            c = outline(img, pixel_size, source=where)
+                            c = outline(img, pixel_size, source=where, view=view_from_name(view))
                         except ValueError as e:
                             if len(pages) == 1:
                                 raise ValueError(f"{where}: {e}") from None
@@ -890,10 +891,35 @@ def design(
     ),
     check: bool = typer.Option(True, "--check/--no-check", help="forward check: a plain simulation at the design"),
     overwrite: bool = typer.Option(False, "--overwrite", help=_OVERWRITE_HELP),
+    strain_rate_range: Optional[str] = typer.Option(
+        None,
+        "--strain-rate-range",
+        help="LO:HI[:COUNT] in 1/s: robust design over strain rates uniform on [LO, HI] (COUNT Gauss-Legendre "
+        "nodes, default 4) for --target-mean-deformation, by L-BFGS (optax)",
+    ),
+    target_mean_deformation: Optional[float] = typer.Option(
+        None, "--target-mean-deformation", help="robust design: the mean steady D over --strain-rate-range"
+    ),
+    lysis_tension: Optional[float] = typer.Option(
+        None,
+        "--lysis-tension",
+        help="robust design: tension limit in mN/m (RBC lysis ~10) that the maximum tension may exceed only "
+        "with probability --exceed-probability; needs --viscosity and --radius-um",
+    ),
+    exceed_probability: Optional[float] = typer.Option(
+        None,
+        "--exceed-probability",
+        help="robust design: the largest probability over the range of exceeding --lysis-tension (default 0.05)",
+    ),
 ):
     """Choose the stiffness E_s (via Ca_f = mu e a / E_s; optionally C) by gradient so that a capsule
     in extensional flow reaches a target steady deformation, or keeps its maximum membrane
     tension below a limit (the smallest such E_s).
+
+    With --strain-rate-range LO:HI[:COUNT] the design is robust: the mean D over strain rates uniform
+    on the range is --target-mean-deformation, and the maximum tension exceeds --lysis-tension with
+    probability at most --exceed-probability (inverse.robust_design: Gauss-Legendre quadrature,
+    L-BFGS); forward checks at the lowest, middle and highest nodes.
 
     Levenberg-Marquardt on log Ca_f with the exact derivative of the steady state; then a
     forward check (a plain simulation at the design, no Newton polish) reports its D and
@@ -905,6 +931,28 @@ def design(
     Example: capjax design --target-deformation 0.1 --viscosity 1e-3 --strain-rate 100
     --radius-um 4 --out design_out
     """
+    robust = (strain_rate_range, target_mean_deformation, lysis_tension, exceed_probability)
+    if any(v is not None for v in robust):
+        _design_robust(
+            *robust,
+            dict(
+                target_deformation=target_deformation,
+                max_tension_mN_per_m=max_tension_mN_per_m,
+                strain_rate=strain_rate,
+                viscosity=viscosity,
+                radius_um=radius_um,
+            ),
+            out=out,
+            rest=rest,
+            n=n,
+            viscosity_ratio=viscosity_ratio,
+            kappa_b=kappa_b,
+            free=free,
+            c=c,
+            start=start,
+            check=check,
+            overwrite=overwrite,
+        )
     if (target_deformation is None) == (max_tension_mN_per_m is None):
         fail("give exactly one of --target-deformation D and --max-tension-mN-per-m T")
     free_names = _parse_free(free)
@@ -975,6 +1023,115 @@ def design(
     typer.echo(res.summary())
     typer.echo(f"wrote {p}")
     good = res.success and (res.forward_check is None or res.forward_check.status == "steady_state")
+    raise typer.Exit(EXIT_OK if good else EXIT_NUMERICAL)
+
+
+def _strain_rate_range(text: str) -> tuple[float, float, int]:
+    """LO:HI[:COUNT] of --strain-rate-range (0 < LO < HI finite, COUNT an integer in 2..32, default 4)."""
+    parts = text.split(":")
+    try:
+        lo, hi = float(parts[0]), float(parts[1])
+        count = int(parts[2]) if len(parts) == 3 else 4
+        if len(parts) not in (2, 3):
+            raise ValueError
+    except (ValueError, IndexError):
+        fail(f"--strain-rate-range: expected LO:HI or LO:HI:COUNT (1/s; COUNT an integer), got {text!r}")
+    if not (0 < lo < float("inf") and 0 < hi < float("inf")) or lo >= hi:
+        fail(f"--strain-rate-range: needs 0 < LO < HI (finite, 1/s), got LO = {lo:g}, HI = {hi:g}")
+    if not 2 <= count <= 32:
+        fail(f"--strain-rate-range: COUNT is the number of quadrature nodes, an integer in [2, 32], got {count}")
+    return lo, hi, count
+
+
+def _design_robust(
+    strain_rate_range, target_mean_deformation, lysis_tension, exceed_probability, single: dict, **kw
+) -> None:
+    """`capjax design --strain-rate-range ...`: the robust design (`inverse.robust_design`); exits."""
+    if strain_rate_range is None:
+        fail(
+            "--target-mean-deformation, --lysis-tension, --exceed-probability: options of the robust design; "
+            "give the operating range --strain-rate-range LO:HI[:COUNT]"
+        )
+    if single["target_deformation"] is not None or single["max_tension_mN_per_m"] is not None:
+        fail(
+            "--strain-rate-range: the robust design takes --target-mean-deformation (and --lysis-tension); "
+            "--target-deformation and --max-tension-mN-per-m are the single-condition design"
+        )
+    if single["strain_rate"] is not None:
+        fail("--strain-rate: give one strain rate (single-condition design) or --strain-rate-range, not both")
+    lo, hi, count = _strain_rate_range(strain_rate_range)
+    if target_mean_deformation is None:
+        fail("--strain-rate-range: needs --target-mean-deformation D (the mean steady deformation over the range)")
+    if exceed_probability is not None and lysis_tension is None:
+        fail("--exceed-probability: needs --lysis-tension T (mN/m), the limit it is the probability of exceeding")
+    p = 0.05 if exceed_probability is None else exceed_probability
+    if not 0 < p < 1:
+        fail(f"--exceed-probability: must be in the open interval (0, 1), got {p!r}")
+    if lysis_tension is not None and not 0 < lysis_tension < float("inf"):
+        fail(f"--lysis-tension: must be a positive number (mN/m), got {lysis_tension!r}")
+    mu = _positive_or_none("--viscosity", single["viscosity"])
+    a = _positive_or_none("--radius-um", single["radius_um"])
+    if (mu is None) != (a is None):
+        fail("--viscosity, --radius-um: give both (physical units) or neither")
+    if lysis_tension is not None and mu is None:
+        fail("--lysis-tension: needs --viscosity (Pa s) and --radius-um (um): the tension scale mu e a of the flow")
+    free_names = _parse_free(kw["free"])
+    starts = _parse_starts([kw["start"]] if kw["start"] else None)
+    _positive_or_none("--C", kw["c"])
+    import numpy as np
+
+    import capjax
+
+    from . import robust_design as rd
+    from .conditions import FlowConditions
+
+    scene = _flow_scene(kw["rest"], kw["n"], kw["viscosity_ratio"], kw["kappa_b"])
+    dist = rd.UniformRange(lo, hi, count)
+    cond = None
+    if mu is not None and a is not None:  # both or neither (checked); the reference rate: the nodes' geometric mean
+        v, w = dist.nodes()
+        cond = FlowConditions(mu, float(np.exp(np.sum(w * np.log(v)))), a)
+    st = {"C": kw["c"], **(starts[0] if starts else {})}
+    try:
+        objective = rd.RobustObjective(
+            target_mean_deformation, None if lysis_tension is None else lysis_tension * 1e-3, p
+        )
+        rd.check_robust_input(scene, dist, objective, free=free_names, conditions=cond, options=rd.RobustOptions())
+    except ValueError as e:
+        msg = str(e)
+        for field, option in (("target_mean_deformation: ", "--target-mean-deformation: "), ("free: ", "--free: ")):
+            msg = msg.replace(field, option) if msg.startswith(field) else msg
+        fail(msg)
+    out = kw["out"]
+    _output_folder(out, ["design.json"], kw["overwrite"])
+    res = rd.design_robust(scene, dist, objective, free=free_names, start=st, conditions=cond, check=kw["check"])
+    payload = {
+        "capjax_version": capjax.__version__,
+        "command": "design",
+        "robust": True,
+        "options": {
+            "strain_rate_range": [lo, hi, count],
+            "target_mean_deformation": target_mean_deformation,
+            "lysis_tension_mN_per_m": lysis_tension,
+            "exceed_probability": p,
+            "rest": kw["rest"].value,
+            "n": kw["n"],
+            "viscosity_Pa_s": mu,
+            "radius_um": a,
+            "viscosity_ratio": kw["viscosity_ratio"],
+            "kappa_b": kw["kappa_b"],
+            "free": list(free_names),
+            "C": kw["c"],
+            "start": st,
+        },
+        **res.to_dict(),
+    }
+    from .report import write_json
+
+    path = write_json(out / "design.json", payload)
+    typer.echo(res.summary())
+    typer.echo(f"wrote {path}")
+    good = res.success and all(fc["status"] == "steady_state" for fc in res.forward_checks)
     raise typer.Exit(EXIT_OK if good else EXIT_NUMERICAL)
 
 

@@ -182,7 +182,7 @@ def _design_runner(idx: tuple[int, ...], max_steps: int, rtol: float, atol: floa
 # validation (before anything compiles)
 
 
-def _check_free(scene: AbstractFitProblem, free) -> tuple[str, ...]:
+def check_free(scene: AbstractFitProblem, free) -> tuple[str, ...]:
     if isinstance(free, str):
         free = (free,)
     free = tuple(free)
@@ -198,7 +198,7 @@ def _check_free(scene: AbstractFitProblem, free) -> tuple[str, ...]:
     return free
 
 
-def _check_start(scene: AbstractFitProblem, start: dict | None, default: dict) -> dict[str, float]:
+def check_start(scene: AbstractFitProblem, start: dict | None, default: dict) -> dict[str, float]:
     s = dict(default)
     for k, v in (start or {}).items():
         if k not in scene.names:
@@ -208,7 +208,7 @@ def _check_start(scene: AbstractFitProblem, start: dict | None, default: dict) -
     return s
 
 
-def _check_conditions(scene: AbstractFitProblem, conditions):
+def check_conditions(scene: AbstractFitProblem, conditions):
     if conditions is None:
         return
     if not isinstance(conditions, (FlowConditions, FieldConditions)):
@@ -221,7 +221,7 @@ def _check_conditions(scene: AbstractFitProblem, conditions):
         )
 
 
-def _is_sphere(scene: AbstractFitProblem) -> bool:
+def is_sphere(scene: AbstractFitProblem) -> bool:
     rad = np.hypot(np.asarray(scene.rest_r), np.asarray(scene.rest_y))
     return bool(np.max(np.abs(rad - rad.mean())) < 1e-8)
 
@@ -236,7 +236,7 @@ def deformation_range(scene: AbstractFitProblem) -> tuple[float, float]:
     return -MAX_DEFORMATION, MAX_DEFORMATION
 
 
-def _check_target_deformation(scene: AbstractFitProblem, target) -> float:
+def check_target_deformation(scene: AbstractFitProblem, target) -> float:
     try:
         target = float(target)
     except (TypeError, ValueError):
@@ -260,7 +260,7 @@ def _check_target_deformation(scene: AbstractFitProblem, target) -> float:
 # the designs
 
 
-def _default_capillary(scene: AbstractFitProblem, target_d: float, c: float) -> float:
+def default_capillary(scene: AbstractFitProblem, target_d: float, c: float) -> float:
     r"""Small-deformation start: $D-D_0=\frac{15}{2}(2+\nu)Ca_f$ (sphere in extension, Barthès-Biesel &
     Rallison), or $\frac{9}{64}(5+\nu)Ca_e$ in a DC field; it underestimates Ca by up to 2x at D ~ 0.2."""
     nu = float(theory.skalak_poisson(c))
@@ -377,12 +377,12 @@ def design_for_deformation(
     - `check`: run the forward check (`forward_check`, options `check_kw`).
 
     Reachable targets: `deformation_range(scene)`; outside it a `ValueError` names the range."""
-    free = _check_free(scene, free)
-    target = _check_target_deformation(scene, target_D)
-    _check_conditions(scene, conditions)
+    free = check_free(scene, free)
+    target = check_target_deformation(scene, target_D)
+    check_conditions(scene, conditions)
     c0 = float((start or {}).get("C", 1.0))
     check_positive("start['C']", c0)
-    s = _check_start(scene, start, {scene.names[0]: _default_capillary(scene, target, c0), "C": c0})
+    s = check_start(scene, start, {scene.names[0]: default_capillary(scene, target, c0), "C": c0})
     scale = abs(target - scene.rest_deformation())
     controls = (free, s, conditions, max_steps, rtol, atol, check, check_kw)
     return _solve(scene, "deformation", [target, 0.0], [1.0 / scale, 0.0], target, *controls)
@@ -415,8 +415,8 @@ def design_for_max_tension(
     stays below it (where the tension grows with Ca, reported by `sensitivity`). If the limit
     is above the tension of every steady state (a limit that never binds), LM drives Ca to
     where steady states end and the result is flagged not converged."""
-    free = _check_free(scene, free)
-    _check_conditions(scene, conditions)
+    free = check_free(scene, free)
+    check_conditions(scene, conditions)
     try:
         lim = float(limit)
     except (TypeError, ValueError):
@@ -425,7 +425,7 @@ def design_for_max_tension(
     if not (math.isfinite(lim) and lim > 0):
         raise ValueError(f"limit: the tension limit must be positive and finite ({unit}), got {limit!r}")
     scaled = lim / conditions.tension_scale if conditions is not None else lim
-    if scene.names[0] == "Ca_f" and _is_sphere(scene) and scaled <= RIGID_SPHERE_TENSION:
+    if scene.names[0] == "Ca_f" and is_sphere(scene) and scaled <= RIGID_SPHERE_TENSION:
         lo = (
             f"{RIGID_SPHERE_TENSION * conditions.tension_scale * 1e3:.4g} mN/m (5 mu e a)"
             if conditions is not None
@@ -436,6 +436,6 @@ def design_for_max_tension(
             f"maximum tension of {lo} in this flow; the limit must exceed it (or weaken the flow)"
         )
     c0 = float((start or {}).get("C", 1.0))
-    s = _check_start(scene, start, {scene.names[0]: 0.01, "C": c0})
+    s = check_start(scene, start, {scene.names[0]: 0.01, "C": c0})
     controls = (free, s, conditions, max_steps, rtol, atol, check, check_kw)
     return _solve(scene, "max_tension", [0.0, math.log(scaled)], [0.0, 1.0], scaled, *controls)

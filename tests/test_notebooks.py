@@ -170,12 +170,20 @@ def check_notebook(nb: Path, tmp_path: Path):
         check(res, proc.stdout, out)
 
 
+# notebooks run only with the slow tests: the population fit (8 cells as one batch) takes 3-8 minutes on
+# two shared cores, more than the default suite's budget allows
+SLOW = {"fit_population"}
+
+
 def _notebook_class(nb: Path) -> type:
     """A test class of its own per notebook: `--dist loadscope` gives each class to one worker, so the
     notebooks (minutes each) run side by side instead of one after another on a single worker."""
 
     def test_runs_and_produces_its_results(self, tmp_path: Path):
         check_notebook(nb, tmp_path)
+
+    if nb.stem in SLOW:
+        test_runs_and_produces_its_results = pytest.mark.slow(test_runs_and_produces_its_results)
 
     return type(
         f"TestNotebook_{nb.stem}", (), {"test_runs_and_produces_its_results": test_runs_and_produces_its_results}

@@ -476,7 +476,10 @@ def test_nested_specs_keys_types_and_the_flat_record():
     # an old result file's flat record reads back, and is written again the same
     old = Scene.from_resolved(LEGACY)
     assert old.electric.Ca_e == 0.4 and old.electric.t_H == 100.0 and old.shape.kind == "evans_fung"
-    assert old.to_json() == json.dumps(json.loads(LEGACY), sort_keys=True)
+    # ... with the keys added since at their defaults (the accuracy-driven N: off)
+    expected = json.loads(LEGACY)
+    expected["nondimensional"].update(max_n=256)  # (a key that is None, as run.accuracy here, is left out)
+    assert old.to_json() == json.dumps(expected, sort_keys=True)
     # replace by table; a changed key is a difference under its flat name
     s = Scene.from_toml(EXAMPLES[0])
     t = s.replace(shape={"n": 16}, run={"t_end": 7.0}, scene={"description": "x"})

@@ -5,7 +5,8 @@ image at the level half-way between the cell and background intensities (`image_
 classes, their medians). The iso-line is found by marching squares with linear interpolation
 between pixel centres (`skimage.measure.find_contours`); the largest closed object is kept
 (smaller ones are ignored with a warning, one of at least half its area is refused as a second
-cell), objects cut by the image border are refused. `read_image` loads `.npy`, `.npz` or image
+cell), objects cut by the image border are refused, and so is one object that is cells touching
+(a waist, `contour.touching_cells`). `read_image` loads `.npy`, `.npz` or image
 files; `observation_from_image` goes on to the meridian. Pixel (row i, column j) has its centre at
 (x, y) = (j, i) * pixel size; pixel sizes are read by `capjax.lengths.parse_length`.
 """
@@ -20,14 +21,18 @@ import numpy as np
 
 from capjax.lengths import parse_length
 
-from ..views import AbstractView, Silhouette
-from .contour import Contour, signed_area
+from ..views import AbstractView, Silhouette, view_from_name
+from .contour import Contour, signed_area, touching_cells
 from .files import contour_from_arrays
 from .meridian import Observation, meridian_from_contour
 
 MAX_IMAGE_PIXELS = 2**26
 # a second closed object at least this fraction of the largest one's area is taken for a second cell
 SECOND_CELL_AREA = 0.5
+# the edge noise (px) assumed for the touching-cells test (`contour.touching_cells`): the outline is
+# smoothed over 4 times it (2 px) and pockets shallower than 3 times it (1.5 px) are no waist; a mask's
+# staircase is 0.5 px, and images with 0.5 px edge noise (benchmarks/inverse_recovery.py's) pass
+TOUCHING_EDGE_NOISE_PX = 0.5
 
 
 def _as_image(image, name: str) -> np.ndarray:
@@ -110,13 +115,27 @@ def _object_contour_px(img: np.ndarray, level: float, name: str) -> tuple[np.nda
     return x[keep], y[keep], len(closed) - 1
 
 
+def _refuse_touching(x_px, y_px, view: AbstractView | None, name: str) -> None:
+    """Refuse (ValueError) an outline that is cells touching, not one cell (`contour.touching_cells`;
+    `view` None: the test that any view passes)."""
+    why = touching_cells(x_px, y_px, TOUCHING_EDGE_NOISE_PX, None if view is None else isinstance(view, Silhouette))
+    if why is not None:
+        seen = "" if view is None else f" (seen as a {view.name})"
+        raise ValueError(
+            f"{name}: one connected object, but {why}{seen}; one cell per image expected: crop the image to one "
+            "cell, or separate the cells in a mask"
+        )
+
+
 def _contour_from_px(x_px, y_px, pixel_size_um: float, n_other: int, name: str, source: str) -> Contour:
     if n_other:
         warnings.warn(f"{name}: {n_other} smaller object(s) ignored; the largest closed outline is used", stacklevel=3)
     return contour_from_arrays(x_px, y_px, "px", pixel_size_um, source=source or name)
 
 
-def contour_from_mask(mask, pixel_size_um, *, smooth_px: float = 0.0, source: str = "") -> Contour:
+def contour_from_mask(
+    mask, pixel_size_um, *, smooth_px: float = 0.0, source: str = "", view: AbstractView | None = None
+) -> Contour:
     r"""The closed outline of the largest object of a binary mask, in µm.
 
     `mask`: 2-D array, nonzero (True) inside the cell; pixel (row i, column j) has its centre at
@@ -129,7 +148,8 @@ def contour_from_mask(mask, pixel_size_um, *, smooth_px: float = 0.0, source: st
     inward shift ~ smooth_px^2 kappa / 2 px). Refused: a non-2-D or non-finite array, an empty
     (or full) mask, an object cut by the image border, a pixel size <= 0 or non-finite.
     Smaller objects are ignored with a warning, one of half the largest area or more is
-    refused (a second cell)."""
+    refused (a second cell), and so is one object that is cells touching (a waist:
+    `contour.touching_cells`, for `view` if given, else by the test every single cell's view passes)."""
     px = parse_length("pixel_size_um", pixel_size_um, "um", per_pixel=True)
     m = _as_image(mask, "mask") != 0.0
     if not m.any():
@@ -146,6 +166,7 @@ def contour_from_mask(mask, pixel_size_um, *, smooth_px: float = 0.0, source: st
 
         img = gaussian_filter(img, smooth, mode="nearest")
     x, y, n_other = _object_contour_px(img, 0.5, "mask")
+    _refuse_touching(x, y, view, "mask")
     return _contour_from_px(x, y, px, n_other, "mask", source)
 
 
@@ -179,7 +200,13 @@ def image_level(image, foreground: str = "auto") -> tuple[float, float, float, b
 
 
 def contour_from_image(
-    image, pixel_size_um, level: float | None = None, *, foreground: str = "auto", source: str = ""
+    image,
+    pixel_size_um,
+    level: float | None = None,
+    *,
+    foreground: str = "auto",
+    source: str = "",
+    view: AbstractView | None = None,
 ) -> Contour:
     r"""The sub-pixel outline (µm) of the largest cell in a grey-level image.
 
@@ -192,7 +219,9 @@ def contour_from_image(
     Refused with a message naming the field: a non-2-D or non-finite image, a uniform image or
     a level outside the pixel range (empty), an object cut by the border, a pixel size <= 0
     or non-finite. Smaller objects are ignored with a warning, one of half the largest area or
-    more is refused (a second cell)."""
+    more is refused (a second cell), and so is one object that is cells touching (a waist:
+    `contour.touching_cells`, for `view` (`inverse.views`) if given, else by the test that a cell
+    in any view passes: a silhouette, or a section whose dimples sit at its poles)."""
     px = parse_length("pixel_size_um", pixel_size_um, "um", per_pixel=True)
     img = _as_image(image, "image")
     if level is None:
@@ -217,6 +246,7 @@ def contour_from_image(
         )
     # the cell must be the high side of the level for the orientation test
     x, y, n_other = _object_contour_px(img if bright else -img, level if bright else -level, "image")
+    _refuse_touching(x, y, view, "image")
     return _contour_from_px(x, y, px, n_other, "image", source)
 
 
@@ -286,8 +316,9 @@ def observation_from_image(
     if isinstance(image, (str, os.PathLike)):
         src = os.fspath(image)
         image = read_image(image)
+    view = view_from_name(view)
     if mask:
-        c = contour_from_mask(image, pixel_size_um, source=src, **kw)
+        c = contour_from_mask(image, pixel_size_um, source=src, view=view, **kw)
     else:
-        c = contour_from_image(image, pixel_size_um, level, source=src, **kw)
+        c = contour_from_image(image, pixel_size_um, level, source=src, view=view, **kw)
     return meridian_from_contour(c, sigma_edge, axis, n_points, view=view)

@@ -1,0 +1,107 @@
+"""The shipped side-view image examples of a red blood cell (`examples/make_rbc_examples.py`).
+
+Default: each image loads as one cell's outline at its stated pixel size, of the size its truth
+gives: the equivalent radius of the silhouette's solid of revolution, computed here from the truth's
+meridian nodes (stored in the JSON) by a trapezoid rule independent of `inverse`. No fit, no compile.
+
+Slow: the README's command fits the AC-field example; E_s must lie within 3 standard errors of the
+truth. The extensional example's fit is biased by the point-spread function beyond 3 of its very
+small standard errors (an expected failure, with the measured numbers)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from inverse import observe, views
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ["rbc_ac_side_view", "rbc_extensional_side_view"]
+sys.path.insert(0, str(ROOT / "examples"))
+
+
+def _meta(name: str) -> dict:
+    return json.loads((ROOT / "examples" / "images" / f"{name}.json").read_text())
+
+
+def _silhouette_radius(meta: dict) -> float:
+    """(3 V / 4 pi)^(1/3) in µm of the solid |eta| <= R(xi) whose outline the camera sees."""
+    import make_rbc_examples as M
+
+    nodes = meta["meridian_nodes"]
+    r, y = M.trig_meridian(nodes["r"], nodes["y"])
+    xi, big = M.silhouette_halfwidth(r, y)
+    volume = math.pi * np.trapezoid(big**2, xi)
+    return (3.0 * volume / (4.0 * math.pi)) ** (1.0 / 3.0) * meta["truth"]["radius_um"]
+
+
+@pytest.mark.parametrize("name", EXAMPLES)
+def test_example_image_is_one_cell_of_its_size(name):
+    meta = _meta(name)
+    png = ROOT / "examples" / "images" / meta["image"]
+    assert png.stat().st_size < 200_000  # small enough to ship
+    img = observe.read_image(png)
+    assert list(img.shape) == meta["image_shape"]
+    px = meta["camera"]["pixel_size_um"]
+    assert px == 0.1
+    contour = observe.contour_from_image(img, px, view=views.Silhouette())  # one cell, not touching, inside
+    obs = observe.meridian_from_contour(contour, None, axis=meta["fit_command"].split("--axis ")[1].split()[0])
+    # the outline's own equivalent radius is the silhouette solid's: measured 2e-5 (extensional) and
+    # 4e-4 (AC: the PSF rounds the corners where the flat caps over the dimples meet the rim, an inward
+    # shift of about s^2 kappa / 2 with s = 1.5 px); 2e-3 is 0.1 px on a 50 px radius
+    assert obs.radius_um == pytest.approx(_silhouette_radius(meta), rel=2e-3)
+    # and the deformation's sign is the physics': flattened along the field, stretched along the flow
+    assert (obs.deformation() < 0) == ("ac" in name)
+
+
+def _fit_readme_command(name: str, out: Path) -> tuple[float, float, float]:
+    """Run the example's README command (`fit_command` of its JSON) into `out`: (E_s, its relative
+    standard error, the true E_s)."""
+    meta = _meta(name)
+    cmd = meta["fit_command"].split()
+    cmd[cmd.index("--out") + 1] = str(out)
+    exe = shutil.which("capjax") or str(Path(sys.executable).parent / "capjax")  # the installed command
+    proc = subprocess.run(
+        [exe, *cmd[1:]],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=3000,
+        env={**os.environ, "MPLBACKEND": "Agg"},
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    row = json.loads((out / f"{name}_fit.json").read_text())["cells"][0]["table_row"]
+    return row["E_s_uN_per_m"], row["E_s_rel_stderr"], meta["truth"]["young_modulus_uN_per_m"]
+
+
+@pytest.mark.slow
+def test_readme_command_fits_the_ac_field_example(tmp_path):
+    """`capjax fit examples/images/rbc_ac_C10_physical.toml examples/images/rbc_ac_side_view.png --pixel-size 0.1
+    --axis minor --out ...` (the README's line): E_s within 3 standard errors of the truth (simulated
+    at N = 48, rendered independently; the fit runs at the scene's N = 32, with the command's defaults:
+    noise from the residuals, the correlated-residual factor). Measured: 4.978 uN/m +/- 0.19 % against
+    5.0 (-2.2 se); 27 min wall on 2 cores at load 6-8, of which the fit 75 s."""
+    es, se, truth = _fit_readme_command("rbc_ac_side_view", tmp_path / "out")
+    assert abs(math.log(es / truth)) < 3.0 * se, (es, se, truth)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="the 50 % edge of the blurred image lies s^2 kappa / 2 inside the true one at the cell's sharp "
+    "poles (0.15 um PSF: -23 nm in length, measured): E_s +0.26 % = 6 se (se 0.044 %), the same at N = 48",
+)
+def test_readme_command_fits_the_extensional_example(tmp_path):
+    """The extensional example's README command: E_s 8.021 uN/m +/- 0.044 % against 8.0 (measured at
+    N = 32 and at N = 48 alike, so not the model's resolution): the PSF bias of the outline, which the
+    observation model does not correct, exceeds the tiny statistical error of a 1 % noise image."""
+    es, se, truth = _fit_readme_command("rbc_extensional_side_view", tmp_path / "out")
+    assert abs(math.log(es / truth)) < 3.0 * se, (es, se, truth)
