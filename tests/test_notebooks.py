@@ -170,9 +170,11 @@ def check_notebook(nb: Path, tmp_path: Path):
         check(res, proc.stdout, out)
 
 
-# notebooks run only with the slow tests: the population fit (8 cells as one batch) takes 3-8 minutes on
-# two shared cores, more than the default suite's budget allows
-SLOW = {"fit_population"}
+# notebooks run only with the slow tests (`-m slow`): the longest tests of the suite, more than its 15-minute
+# budget allows (measured in a fresh-clone CI run, 2 workers: fit_shear_modulus 196 s, forward_paper_figures
+# 140 s; the population fit, 8 cells as one batch, 3-8 minutes); their physics is tested elsewhere
+# (test_inverse*, test_dynamics, test_electric*). design_stiffness (87 s) stays in the default suite.
+SLOW = {"fit_population", "fit_shear_modulus", "forward_paper_figures"}
 
 
 def _notebook_class(nb: Path) -> type:
