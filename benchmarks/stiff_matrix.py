@@ -166,9 +166,7 @@ def _solve(model, t_end, solver, rtol, atol, steady_tol, max_steps):
         "D": meridian.deformation(s.r, s.y),
         "area_change_percent": 100.0 * (meridian.area(geo) / meridian.area(rest) - 1.0),
         "volume_drift": meridian.volume(geo) / meridian.volume(rest) - 1.0,
-        "spectral_tail": jnp.maximum(
-            spectral.spectral_tail(s.r, spectral.ODD), spectral.spectral_tail(s.y, spectral.EVEN)
-        ),
+        "spectral_tail": spectral.meridian_tail(s.r, s.y),
         "residual": jnp.max(jnp.stack([jnp.max(jnp.abs(a)) for a in jax.tree.leaves(rate)])),
         "pole_gap": s.y[0] - s.y[-1],
     }

@@ -10,7 +10,6 @@ from jaxtyping import Array, ArrayLike, Float
 from .capsule import CapsuleModel, State
 from .flow.pressure import capsule_pressure
 from .geometry import meridian, spectral
-from .geometry.spectral import EVEN, ODD
 
 
 class Snapshot(eqx.Module):
@@ -49,7 +48,7 @@ def snapshot(model: CapsuleModel, state: State, t: ArrayLike = 0.0) -> Snapshot:
     a = meridian.area(geo)
     v = meridian.volume(geo)
     u = model.velocity(state, tr)
-    tail = jnp.maximum(spectral.spectral_tail(state.r, ODD), spectral.spectral_tail(state.y, EVEN))
+    tail = spectral.meridian_tail(state.r, state.y)
     tm = 0.5 * (tr.tension_s + tr.tension_phi)
     pressure = capsule_pressure(model, state, tr)
     electric = {}

@@ -167,3 +167,8 @@ def spectral_tail(f: Float[Array, "... n1"], parity: int, fraction: float = 0.25
     m = c.shape[-1]
     cut = int(np.ceil((1.0 - fraction) * m))
     return jnp.max(jnp.abs(c[..., cut:]), axis=-1) / jnp.max(jnp.abs(c), axis=-1)
+
+
+def meridian_tail(r: Float[ArrayLike, "... n1"], y: Float[ArrayLike, "... n1"]) -> Float[Array, "..."]:
+    r"""The shape's `spectral_tail`: the larger of $r$'s (odd) and $y$'s (even)."""
+    return jnp.maximum(spectral_tail(jnp.asarray(r), ODD), spectral_tail(jnp.asarray(y), EVEN))

@@ -39,7 +39,6 @@ import math
 from collections.abc import Callable
 from typing import ClassVar
 
-import jax.numpy as jnp
 import numpy as np
 
 from .._checks import N_MAX, N_MIN, check_integer, check_range
@@ -64,8 +63,7 @@ STEADY_FRACTION = 0.05
 
 def shape_tail(r, y) -> float:
     """$\\tau$ of a meridian: the larger of $r$'s (odd) and $y$'s (even) spectral tails."""
-    r, y = jnp.asarray(r), jnp.asarray(y)
-    return float(max(spectral.spectral_tail(r, spectral.ODD), spectral.spectral_tail(y, spectral.EVEN)))
+    return float(spectral.meridian_tail(r, y))
 
 
 @dataclasses.dataclass(frozen=True)
