@@ -37,7 +37,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
-from typing import ClassVar
 
 import numpy as np
 
@@ -76,8 +75,6 @@ class AccuracyTarget:
     accuracy: float
     max_n: int = N_MAX
     min_n: int = 16
-
-    LADDER: ClassVar[tuple[int, ...]] = LADDER
 
     def __post_init__(self):
         check_range("run.accuracy", self.accuracy, 1e-10, 0.1)
