@@ -34,7 +34,7 @@ import numpy as np
 from stiff_matrix import traced  # benchmarks/ is on sys.path when the script runs
 
 from capjax.geometry import meridian
-from capjax.integrate import Ros34PW2, StiffnessRule, solver_from_name, spectral_radius
+from capjax.integrate import StiffnessRule, solver_from_name, solver_name, spectral_radius
 from capjax.integrate.solve import solve_with_events
 from capjax.scene import Scene
 
@@ -99,10 +99,25 @@ CASES = {
     "dc_kf0.01_N24": (
         "dc_sigma10_Ca0.4_kf0.01",
         dict(n=24, max_steps=20000),
-        ("ros34pw2",),
+        ("ros34pw2_charge", "ros34pw2"),
         "goal: <= 120 s (Tsit5: 46 051 steps, 2205 s, issue 16)",
     ),
+    "dc_kf0.01_N24_t1000": (
+        "dc_sigma10_Ca0.4_kf0.01",
+        dict(n=24, t_end=1000.0, max_steps=20000),
+        ("tsit5", "ros34pw2_charge", "ros34pw2"),
+        "the same to t = 1000 t_e (all three solvers; Tsit5's cost scales with the end time)",
+    ),
+    "dc_kf1_N24": (
+        "dc_sigma10_Ca0.4_kf1",
+        dict(n=24),
+        ("tsit5",),
+        "k_f = 1: the same end shape, the reference of dc_kf0.01_N24",
+    ),
 }
+
+# a case whose end shape is compared with another case's (the paper: the same final shape by other paths)
+REFERENCE = {"dc_kf0.01_N24": "dc_kf1_N24"}
 
 
 # run without names; the others (minutes each, ending in a named stop at N = 48: see the report) when named
@@ -129,6 +144,52 @@ FINDINGS = """## Findings (2026-12-18, load 3.5-4.5)
    run, 116 s compile): the third-order method is accuracy-bound at rtol = 1e-6, so the goal (120 s) is missed.
 """
 
+FINDINGS_CHARGE = """## The DC scene at k_f = 0.01: the charge-implicit W-solver (2026-12-18, load 3.7-6.7)
+
+4. What held Ros34PW2's step on `dc_kf0.01_N24` (short runs at N = 12, 3000-step budget, load 4-5): the
+   stale Jacobian's *charge rows*. Ros34PW2 as shipped (refresh 50) reached t = 2382 in 3000 steps (dt 2.7 t_e
+   at t = 1000); the Jacobian formed every step: 882 steps to t = 3372 (dt 10.6 at t = 1000); only the charge
+   block dq'/dq exact every step: 1981 steps to t = 3368 (dt 2.8); both charge rows [dq'/dx, dq'/dq] exact every
+   step: 1096 steps (dt 5.9 at t = 1000, 8.6 at t = 3000). (All three stop as volume_lost at t ~ 3370: N = 12 is
+   under-resolved for this shape; N = 24 is not.) The embedded error estimate of one step from the state at
+   t = 1002 (N = 12, scaled RMS per component, 1 = the tolerance) with the Jacobian formed at t = 900, fresh, and
+   with only the charge rows fresh: h = 3: free charge q 29.5 / 0.52 / 0.51, outer charge q_e 0.007 / 0.002 /
+   0.002, shape r, y <= 0.01 in all three; h = 10: q 95 / 0.89 / 2.2, shape <= 0.36. The free charge's error
+   from the stale rows is what the controller answers. Jacobian at the rest shape, N = 12 (forward mode): the charge
+   block's eigenvalues are real, -8.17 ... -0.021 (the Maxwell-Wagner relaxation down to the membrane charging,
+   t_cap = 30 t_e) and two zero modes (the conserved charges); the shape block's |lambda| <= 0.022; the
+   couplings |dx'/dq| <= 2.6e-4, |dq'/dx| <= 41. The charge is slaved to the shape (a singular perturbation):
+   a W-stage's charge rows are the linearised constraint, and with stale rows the stage leaves the charge off
+   its slow manifold by ~M^-1 (A - J) k, which the error estimate sees. On the closed-form slaved pair of
+   tests/test_imex.py the stale rows cost an order in the fast component (2.0 instead of 3).
+5. `ChargeImplicitRos34PW2` (`solver = "ros34pw2_charge"`) forms the charge rows by forward mode of the charging
+   law alone every `rows_every` accepted steps and on a retry. The rows cost ~95 ms at N = 24 (load 6; a vector
+   field 4.7 ms; forward mode through the Laplace operators), so how often matters (full runs at N = 24,
+   load 5-7): every step 1708 steps, 327 s; every 5 steps 2468 steps, 82 s; every 10 (the default) 3181
+   steps, 54 s (the table's row). Ros34PW2 itself, given the steps (20 000 budget instead of the 5000 of
+   finding 3), also reaches the steady state: 5655 steps, 60 s run + 21 s compile; at t <= 1000 the
+   per-step cost favours it (994 steps, 11.6 s, against 458 steps, 49 s for the solver with the rows every
+   step, that row measured before the default became 10) and Tsit5 takes 2947 steps, 68 s.
+   Goal (<= 120 s): met by both W-solvers at load ~5 (54 + 33 s and 60 + 21 s with compiling); the new one
+   takes 44 % fewer steps and 10 % less run time, more compile. Same end shape: both are 1.1e-3 (largest node
+   distance) from the k_f = 1 end shape (`dc_kf1_N24`, the paper's claim; the N = 24 discretisation error, as
+   for Tsit5 in docs/paper_electric.md) and 8.2e-5 from each other. Tsit5 for the whole run: 46 051 steps,
+   2205 s (issue 16, not rerun; its first 1000 t_e alone take 2947 steps, 68 s here).
+6. The rule: h_acc now scales with 1/k_f (the shape moves with k_f u), so this scene's rho = 8.2 per t_e gives
+   rho h_acc = 82 and the rule takes the W-solver, the charge-implicit one for a state with a charge; at
+   k_f = 1 (rho h_acc = 0.8) it keeps Tsit5 (760 steps, 16.9 s). The margin over plain Ros34PW2 is small on
+   this scene; the rows' cost (forward mode through the Laplace operators, ~20 vector fields) is what to cut
+   next.
+7. The earlier IMEX trial (diffrax KenCarp4, charge implicit): reproduced at N = 12 (step size to 1e-6, t = 0.002
+   after 1500 steps), with the frozen-shape implicit term *and* with the exact one: not a divergence of
+   Newton's method. diffrax's `VeryChord` stops a root find only when the scaled correction is below 1e-13,
+   or contracting (rate < 1 with rate/(1-rate) d < 1e-2). On this stage, linear in the charge, the first
+   correction already sits on the rounding floor and the second equals it (measured: 4.8e-12 twice, rate
+   exactly 1, at h = 1e-4; 6.2e-14 at h = 1e-6, the floor ~ h): 12 orders below the tolerance, yet "not
+   converged", so the stage fails, the step is rejected, and h falls until the floor is below 1e-13, at
+   h ~ 1e-6. The same stages with `optimistix.Chord(rtol, atol)` (a test against the tolerance) succeed.
+"""
+
 
 def scene_of(name: str) -> Scene:
     toml, over, _, _ = CASES[name]
@@ -153,8 +214,10 @@ def run_case(name: str, solvers=None) -> dict:
         "note": CASES[name][3],
         "n": sc.shape.n,
         "rho": rho,
-        "stiffness": rule.stiffness(rho, sc.run.rtol),
-        "rule_picks": "ros34pw2" if isinstance(rule.choose(rho, sc.run.rtol), Ros34PW2) else "tsit5",
+        "stiffness": rule.stiffness(rho, sc.run.rtol, float(model.kinematic_factor)),
+        "rule_picks": solver_name(
+            rule.choose(rho, sc.run.rtol, float(model.kinematic_factor), model.initial_state().charge is not None)
+        ),
         "runs": {},
     }
     ts = jnp.asarray(sc.run.save_times())
@@ -208,7 +271,8 @@ def write_report(results: dict) -> None:
         "Run times exclude compiling.",
         "",
         "rho: the power-iteration estimate of the spectral radius of df/dy at the rest shape (per scene time unit); "
-        "rho h_acc: `StiffnessRule.stiffness` (h_acc = 0.1 (rtol/1e-6)^(1/5)); the rule picks Ros34PW2 where it "
+        "rho h_acc: `StiffnessRule.stiffness` (h_acc = 0.1 (rtol/1e-6)^(1/5) / k_f); the rule picks Ros34PW2 "
+        "(ros34pw2_charge, `ChargeImplicitRos34PW2`, for a state with a membrane charge) where it "
         f"exceeds {StiffnessRule().threshold:g}. |dx| is the largest node difference between the two solvers' final "
         "shapes.",
         "",
@@ -234,7 +298,13 @@ def write_report(results: dict) -> None:
                 f"| {v['status']} | {v['t_final']:.2f} | {v['steps']} ({v['accepted']}) | {jac} | {v['D']:+.5f} | {dx} "
                 f"| {v['run_s']:.1f} | {v['compile_s']:.1f} | {v['load'][0]:.1f}-{v['load'][1]:.1f} | {faster} |"
             )
+    for name, ref in REFERENCE.items():
+        if name in results and ref in results:
+            base = next(iter(results[ref]["runs"].values()))
+            diffs = ", ".join(f"{k} {_diff(v, base):.1e}" for k, v in results[name]["runs"].items())
+            lines += ["", f"End shape of `{name}` against `{ref}` (largest node difference): {diffs}."]
     lines += ["", "Cases: " + "; ".join(f"`{k}`: {v[3]}" for k, v in CASES.items() if v[3]), "", FINDINGS]
+    lines += [FINDINGS_CHARGE]
     REPORT.write_text("\n".join(lines) + "\n")
     print(f"wrote {REPORT}")
     try:
@@ -244,7 +314,7 @@ def write_report(results: dict) -> None:
         import matplotlib.pyplot as plt
 
         fig, ax = plt.subplots(figsize=(6, 4))
-        for solver, marker, color in (("tsit5", "o", "C0"), ("ros34pw2", "s", "C1")):
+        for solver, marker, color in (("tsit5", "o", "C0"), ("ros34pw2", "s", "C1"), ("ros34pw2_charge", "D", "C2")):
             for steady in (True, False):
                 xs, ys = [], []
                 for res in results.values():

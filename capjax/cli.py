@@ -104,7 +104,8 @@ def run(
     solver: Optional[str] = typer.Option(
         None,
         "--solver",
-        help="override the scene's run.solver: auto (by the stiffness at the start), tsit5, ros34pw2, kvaerno5, euler",
+        help="override the scene's run.solver: auto (by the stiffness at the start), tsit5, ros34pw2, "
+        "ros34pw2_charge (the charging implicit), kvaerno5, euler",
     ),
     accuracy: Optional[float] = typer.Option(
         None,

@@ -8,6 +8,8 @@ from .options import FirstStepPID as FirstStepPID
 from .options import SolveOptions as SolveOptions
 from .options import solver_from_name as solver_from_name
 from .options import solver_name as solver_name
+from .rosenbrock import AbstractRosenbrockW as AbstractRosenbrockW
+from .rosenbrock import ChargeImplicitRos34PW2 as ChargeImplicitRos34PW2
 from .rosenbrock import Ros34PW2 as Ros34PW2
 from .solve import Trajectory as Trajectory
 from .solve import simulate as simulate

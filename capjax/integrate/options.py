@@ -5,7 +5,7 @@ and designs of `inverse`, instead of the same dozen keywords passed through ever
 (diffrax passes `PIDController(rtol=...)` and `SaveAt(...)` the same way). The solver is a
 diffrax solver instance, or a `stiffness.StiffnessRule` that picks one per model from its stiffness
 at the start (`SolveOptions.resolve`); the names of the TOML/CLI edge (`"auto"`, `"tsit5"`,
-`"ros34pw2"`, `"kvaerno5"`, `"euler"`) become one through `solver_from_name`.
+`"ros34pw2"`, `"ros34pw2_charge"`, `"kvaerno5"`, `"euler"`) become one through `solver_from_name`.
 """
 
 from __future__ import annotations
@@ -17,14 +17,20 @@ from jaxtyping import Array, Float
 
 from .._checks import check_integer, check_range
 from .events import VOLUME_LIMIT
-from .rosenbrock import Ros34PW2
+from .rosenbrock import AbstractRosenbrockW, ChargeImplicitRos34PW2, Ros34PW2, membrane_charge
 from .stiffness import StiffnessRule, spectral_radius
 
 # the names the scene files and the command line accept, and the solver each stands for
-SOLVERS = {"tsit5": diffrax.Tsit5, "ros34pw2": Ros34PW2, "kvaerno5": diffrax.Kvaerno5, "euler": diffrax.Euler}
+SOLVERS = {
+    "tsit5": diffrax.Tsit5,
+    "ros34pw2": Ros34PW2,
+    "ros34pw2_charge": ChargeImplicitRos34PW2,
+    "kvaerno5": diffrax.Kvaerno5,
+    "euler": diffrax.Euler,
+}
 # vector-field evaluations per step counted for each solver (its explicit stages; an implicit
 # solver's Newton iterations come on top)
-_STAGES = {diffrax.Tsit5: 6, Ros34PW2: 4, diffrax.Kvaerno5: 5, diffrax.Euler: 1}
+_STAGES = {diffrax.Tsit5: 6, Ros34PW2: 4, ChargeImplicitRos34PW2: 4, diffrax.Kvaerno5: 5, diffrax.Euler: 1}
 # the largest step budget: beyond it a run is hours of steps of a collapsed step size
 MAX_STEPS = 10**9
 
@@ -81,9 +87,11 @@ class SolveOptions(eqx.Module):
 
     - `solver`: a diffrax solver (`diffrax.Tsit5()`, explicit adaptive, the default;
       `Ros34PW2()`, the Rosenbrock–W solver for stiff membranes, its Jacobian kept across steps;
+      `ChargeImplicitRos34PW2()`, the same with the charging block of the Jacobian exact every step (a field
+      scene whose charge relaxes much faster than the shape moves);
       `diffrax.Kvaerno5()`, implicit with Newton iterations; `diffrax.Euler()`, the paper's
       fixed-step scheme, kept as a baseline), or a `StiffnessRule` (`"auto"`), which `resolve` turns
-      into one of the first two for a given model. A non-adaptive solver steps by `dt0`.
+      into one of the first three for a given model. A non-adaptive solver steps by `dt0`.
     - `rtol`, `atol`: the PID step-size controller's tolerances.
     - `dt0`: the first step (default $10^{-3}t_1$), or the fixed step of a non-adaptive solver.
     - `max_steps`: the step budget, in [1, `MAX_STEPS`].
@@ -130,7 +138,10 @@ class SolveOptions(eqx.Module):
         if not isinstance(self.solver, StiffnessRule):
             return self, None
         rho = spectral_radius(model, state)
-        return eqx.tree_at(lambda o: o.solver, self, self.solver.choose(rho, self.rtol)), rho
+        state = model.initial_state() if state is None else state
+        k_f = float(getattr(model, "kinematic_factor", 1.0))
+        solver = self.solver.choose(rho, self.rtol, k_f, charging=membrane_charge(state) is not None)
+        return eqx.tree_at(lambda o: o.solver, self, solver), rho
 
     def _concrete(self) -> diffrax.AbstractSolver:
         if isinstance(self.solver, StiffnessRule):
@@ -141,13 +152,13 @@ class SolveOptions(eqx.Module):
     def configured_solver(self) -> diffrax.AbstractSolver:
         """The solver as the solve uses it: a Rosenbrock–W solver's retry test takes the controller's tolerances."""
         solver = self._concrete()
-        if isinstance(solver, Ros34PW2):
+        if isinstance(solver, AbstractRosenbrockW):
             return eqx.tree_at(lambda s: (s.rtol, s.atol), solver, (self.rtol, self.atol))
         return solver
 
     @property
     def adaptive(self) -> bool:
-        # both solvers a StiffnessRule chooses from are adaptive
+        # the solvers a StiffnessRule chooses from are adaptive
         return isinstance(self.solver, (diffrax.AbstractAdaptiveSolver, StiffnessRule))
 
     @property

@@ -11,8 +11,11 @@ is the cheaper one.
 products $Jv\approx(f(y+\epsilon v)-f(y))/\epsilon$ (`ITERATIONS` vector fields, one compiled program of
 the vector field alone). `StiffnessRule` picks Ros34PW2 when $\rho\,h_{acc}>$ `threshold`, with
 $h_{acc}=$ `accuracy_step` $\cdot(\mathrm{rtol}/10^{-6})^{1/5}$ the step the explicit solver's accuracy
-asks for (its order 5), in the scene's time unit; the threshold is where the two solvers' costs cross
-on the measured matrix (`benchmarks/stiff_solver.py`).
+asks for (its order 5), in the scene's time unit, over the kinematic factor $k_f$ (the shape moves with
+$k_f\mathbf u$: in a field scene timed in $t_e$ with $t_H=100\,t_e$ its accuracy step is 100 times longer,
+while the charge relaxation keeps $\rho$); the threshold is where the two solvers' costs cross on the
+measured matrix (`benchmarks/stiff_solver.py`). A stiff state that carries a membrane charge gets
+`rosenbrock.ChargeImplicitRos34PW2` (the charging rows of the Jacobian exact every step).
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ import jax.numpy as jnp
 from jax.flatten_util import ravel_pytree
 
 from .._checks import check_integer, check_range
-from .rosenbrock import Ros34PW2
+from .rosenbrock import ChargeImplicitRos34PW2, Ros34PW2
 
 ITERATIONS = 16
 
@@ -74,12 +77,19 @@ class StiffnessRule(eqx.Module):
         check_range("threshold", self.threshold, 0.0, None, lo_open=True)
         check_range("accuracy_step", self.accuracy_step, 0.0, None, lo_open=True)
 
-    def stiffness(self, rho: float, rtol: float) -> float:
-        """$\\rho\\,h_{acc}$: how many explicit stability limits fit in an accuracy-limited step."""
-        return rho * self.accuracy_step * (rtol / 1e-6) ** 0.2
+    def stiffness(self, rho: float, rtol: float, kinematic_factor: float = 1.0) -> float:
+        """$\\rho\\,h_{acc}$: how many explicit stability limits fit in an accuracy-limited step
+        ($h_{acc}$ over the kinematic factor $k_f$)."""
+        return rho * self.accuracy_step / kinematic_factor * (rtol / 1e-6) ** 0.2
 
-    def choose(self, rho: float, rtol: float) -> diffrax.AbstractSolver:
-        return Ros34PW2() if self.stiffness(rho, rtol) > self.threshold else diffrax.Tsit5()
+    def choose(
+        self, rho: float, rtol: float, kinematic_factor: float = 1.0, charging: bool = False
+    ) -> diffrax.AbstractSolver:
+        """Tsit5 below the threshold; above it `Ros34PW2`, or `ChargeImplicitRos34PW2` for a state with a
+        membrane charge (`charging`)."""
+        if self.stiffness(rho, rtol, kinematic_factor) <= self.threshold:
+            return diffrax.Tsit5()
+        return ChargeImplicitRos34PW2() if charging else Ros34PW2()
 
 
 __all__ = ["ITERATIONS", "StiffnessRule", "spectral_radius"]

@@ -23,7 +23,7 @@ import jax
 import numpy as np
 
 from ..capsule import CapsuleModel, State
-from ..integrate.rosenbrock import Ros34PW2
+from ..integrate.rosenbrock import AbstractRosenbrockW
 from ..integrate.status import Status
 from ..io import netcdf
 from ..run import CompileCounter, boundaries, segment_status
@@ -92,7 +92,7 @@ def solve_chunk(chunk: Chunk, models: Sequence[CapsuleModel] | None = None, on_s
     # is stiffest at one end)
     base = scene.run.solve_options()
     ends = [base.resolve(m)[0] for m in (models[0], models[-1])]  # the padding repeats the last case
-    options = next((o for o in ends if isinstance(o.solver, Ros34PW2)), ends[0])
+    options = next((o for o in ends if isinstance(o.solver, AbstractRosenbrockW)), ends[0])
     stages = options.stages
     max_steps = scene.run.max_steps
     states: State = jax.tree.map(lambda *a: np.stack([np.asarray(x) for x in a]), *[m.initial_state() for m in models])
