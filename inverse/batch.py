@@ -126,10 +126,18 @@ def _fit_cell(job: _Job, index: int, obs: Observation, frame: int | None) -> Cel
         check = None
         theta = [res.values[k] for k in job.problem.names]
         if job.check and all(math.isfinite(v) for v in theta):
+            # at the N the fit ended on (it refines where the data need it: `inverse.resolution`)
+            problem = job.problem if res.n_nodes == job.problem.n else job.problem.at_resolution(res.n_nodes)
             try:
-                check = _design_check.forward_check(job.problem, theta)
+                check = _design_check.forward_check(problem, theta)
             except (ValueError, *_CELL_FAILURES) as e:
                 warnings.warn(f"forward check of the fitted shape failed: {_one_line(e)}", stacklevel=1)
+            if check is not None and check.status != "steady_state":
+                warnings.warn(
+                    f"forward check of the fitted shape: the plain simulation ended as {check.status} at t = "
+                    f"{check.t_final:.4g} after {check.num_steps} steps, without a steady state: no forward D",
+                    stacklevel=1,
+                )
     status = CellStatus.converged if res.success else CellStatus.not_converged
     return CellResult(
         **where,

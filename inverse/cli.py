@@ -179,18 +179,19 @@ class _Cell:
         return str(self.file), "" if self.frame is None else str(self.frame)
 
 
-def _read_contour_file(f: Path, units, pixel_size, images: bool):
-    """The contours of a file; among images (which need `--pixel-size`) a file whose columns state
+def _read_contour_file(f: Path, units, pixel_size, images: bool, view=None):
+    """The contours of a file (each refused where it is cells touching, for `view`:
+    `observe.read_contours`); among images (which need `--pixel-size`) a file whose columns state
     a length unit is read without the pixel size (it is the images' one)."""
     from . import observe
 
     try:
-        return observe.read_contours(f, units=units, pixel_size=pixel_size)
+        return observe.read_contours(f, units=units, pixel_size=pixel_size, view=view)
     except ValueError as e:
         # `files._scale_um`'s refusal of a pixel size for a file in a length unit
         if not images or pixel_size is None or "pixel_size: given, but the units are" not in str(e):
             raise
-    return observe.read_contours(f, units=units, pixel_size=None)
+    return observe.read_contours(f, units=units, pixel_size=None, view=view)
 
 
 def _bending_modulus(text: str) -> float:
@@ -260,8 +261,34 @@ def _frame_times(interval: str | None, first: str | None, times: str | None) -> 
     return lambda count: [t0 + k * dt for k in range(count)]
 
 
+def _edge_blur(text: str) -> float | str:
+    """`--edge-blur`: 'auto', 0 (no correction) or a length (um, or with a unit)."""
+    from capjax.lengths import parse_length
+
+    t = text.strip().lower()
+    if t == "auto":
+        return "auto"
+    try:
+        if float(t) == 0.0:
+            return 0.0
+    except ValueError:
+        pass
+    try:
+        return parse_length("--edge-blur", text, "um", example="0.15 um")
+    except ValueError as e:
+        fail(f"{e}; or 'auto' (measured from each image) or 0 (no correction)")
+
+
 def _read_cells(
-    files, sigma_edge, axis, units, pixel_size, mask: bool, view: str = "silhouette", frame_times=lambda count: None
+    files,
+    sigma_edge,
+    axis,
+    units,
+    pixel_size,
+    mask: bool,
+    view: str = "silhouette",
+    frame_times=lambda count: None,
+    edge_blur: float | str = "auto",
 ) -> list[_Cell]:
     """Every cell of `files` (contour files: a cell per frame; images: a cell per page of a TIFF
     stack, with `frame_times(pages)` as time stamps), each with its observation or the reason it
@@ -284,14 +311,18 @@ def _read_cells(
             if image:
                 pages = observe.read_image_frames(f)
                 stamps = frame_times(len(pages)) if len(pages) > 1 else None
-                outline = observe.contour_from_mask if mask else observe.contour_from_image
                 contours = []
                 with _warnings.catch_warnings(record=True) as caught:
                     _warnings.simplefilter("always")
                     for k, img in enumerate(pages):
                         where = str(f) if len(pages) == 1 else f"{f} (page {k})"
                         try:
-                            c = outline(img, pixel_size, source=where, view=view_from_name(view))
+                            if mask:  # a mask is not blurred
+                                c = observe.contour_from_mask(img, pixel_size, source=where, view=view_from_name(view))
+                            else:
+                                c = observe.contour_from_image(
+                                    img, pixel_size, source=where, view=view_from_name(view), edge_blur=edge_blur
+                                )
                         except ValueError as e:
                             if len(pages) == 1:
                                 raise ValueError(f"{where}: {e}") from None
@@ -302,7 +333,7 @@ def _read_cells(
                         contours.append(c)
                 read_warnings = [str(w.message) for w in caught]
             else:
-                contours = _read_contour_file(f, units, pixel_size, images)
+                contours = _read_contour_file(f, units, pixel_size, images, view_from_name(view))
                 read_warnings = []
         except ValueError as e:
             cells.append(_Cell(f, reason=str(e)))
@@ -397,6 +428,18 @@ def fit(
         None, "--pixel-size", help="pixel size for pixel columns and images: um per pixel, or with a unit ('65 nm')"
     ),
     mask: bool = typer.Option(False, "--mask", help="the images are binary masks (nonzero inside the cell)"),
+    edge_blur: str = typer.Option(
+        "auto",
+        "--edge-blur",
+        help="the images' edge blur s, which moves a curved outline inward by curvature x s^2 / 2: 'auto' (measured "
+        "from each image's edge profile), a length ('0.15 um': the PSF, with the pixel's 1/12 px^2), or 0 (none)",
+    ),
+    max_n: Optional[int] = typer.Option(
+        None,
+        "--max-n",
+        help="largest N a fit refines to where the data need it (its discretisation would bias the estimate by "
+        "more than 0.3 standard errors); default 96; the scene's N: measure the bias, never refine",
+    ),
     view: View = typer.Option(View.silhouette, "--view", help=_VIEW_HELP),
     axis: str = typer.Option(
         "major", "--axis", help="symmetry axis: major, minor, or its angle in degrees (the flow direction is best)"
@@ -419,7 +462,7 @@ def fit(
         None,
         "--free",
         help=_FREE_HELP + " (C is poorly determined by one shape; default Ca_f); with a scene file: "
-        "young_modulus or shear_modulus, optionally with C (default young_modulus)",
+        "young_modulus or shear_modulus, optionally with C and bending_modulus (default young_modulus)",
     ),
     c: float = typer.Option(1.0, "--C", help=_C_HELP),
     start: Optional[list[str]] = typer.Option(
@@ -457,9 +500,9 @@ def fit(
     transient: bool = typer.Option(
         False,
         "--transient/--steady",
-        help="the frames are one cell's transient after the flow starts at t = 0 (a "
-        "time column is needed): fit them jointly (needs --strain-rate); default: "
-        "each frame is a steady shape, fitted on its own",
+        help="the frames are one cell's transient after the flow (or, with a field scene, the field) starts "
+        "at t = 0 (a time column is needed): fit them jointly (needs --strain-rate, or a scene's [physical] "
+        "units); default: each frame is a steady shape, fitted on its own",
     ),
 ):
     """Fit the stiffness (Ca_f, so E_s = mu e a / Ca_f; optionally C) of every cell of the inputs
@@ -483,7 +526,13 @@ def fit(
     With --transient the frames of the file are one cell's transient after the onset of the flow
     (their times since the onset in the time column) and are fitted together
     (`inverse.series.fit_series`: forward-mode derivative through the trajectory); a transient
-    also determines C much better than one steady shape.
+    also determines C much better than one steady shape. --bending-modulus is held physically there
+    too, --sigma-edge may be left out (estimated from the residuals), and a scene file's transient
+    may be in flow or in a field.
+
+    With a scene file, --free young_modulus,bending_modulus fits the bending modulus as well (in J
+    in the results; marked not determined where the data do not determine it). A contour whose
+    outline has a waist (cells touching) is refused as an image's is.
 
     Without --sigma-edge the edge noise is estimated from each fit's residuals (and the summary
     says so); a given one that disagrees with them by more than a factor 3 is warned about. The
@@ -522,16 +571,21 @@ def fit(
         sc = _fit_scene(scene_file)
     if sc is not None:
         from . import scenes
+        from .held import BENDING_NAME
 
         try:
             capillary, viscosity, strain_rate, kappa_scene = scenes.forcing(sc)
             free_names = scenes.free_names("young_modulus" if free is None else free, capillary)
+            free_bending = BENDING_NAME in free_names
+            if free_bending:
+                scenes.check_free_bending(sc, strain_rate)
         except ValueError as e:
             fail(f"{scene_file}: {e}" if not str(e).startswith("--") else str(e))
         starts = None  # the scene's E_s and C (`scenes.scene_fit`)
     else:
         free_names = _parse_free("Ca_f" if free is None else free)
         starts = [{"C": c, **s} for s in _parse_starts(start)] or [{"C": c}]
+        free_bending = False
     _positive_or_none("--C", c)
     _positive_or_none("--viscosity", viscosity)
     _positive_or_none("--strain-rate", strain_rate)
@@ -539,7 +593,7 @@ def fit(
         fail("--viscosity and --strain-rate: give both (for E_s and G in uN/m) or neither")
     kappa_J = None if bending_modulus is None else _bending_modulus(bending_modulus)
     if sc is not None:
-        kappa_J = kappa_scene
+        kappa_J = None if free_bending else kappa_scene  # fitted (started from it), or held
     if kappa_J is not None and kappa_b > 0:
         fail("--bending-modulus holds kappa_b physically and --kappa-b fixes kappa_b / (a^2 E_s): give one")
     if kappa_J is not None and strain_rate is None:
@@ -547,8 +601,11 @@ def fit(
             "--bending-modulus: needs --viscosity and --strain-rate "
             "(they set E_s = mu e a / Ca_f, so kappa_b / (a^2 E_s))"
         )
-    if kappa_J is not None and transient:
-        fail("--bending-modulus: not yet for --transient fits; give --kappa-b")
+    if transient and strain_rate is None and sc is not None:
+        fail(
+            f"--transient: {scene_file} has no time scale t_H = mu a / E_s: give its [physical] table "
+            "viscosity_out with strain_rate (flow), or permittivity_out with field_strength (field)"
+        )
     if transient and strain_rate is None:
         fail("--transient: needs --strain-rate (1/s): it sets the time scale t_H = Ca_f / e of the transient")
     if overwrite and resume:
@@ -557,8 +614,6 @@ def fit(
         fail(f"--batch-size: must be an integer >= 1, got {batch_size}")
     if max_steps is not None and max_steps < 1:
         fail(f"--max-steps: must be an integer >= 1, got {max_steps}")
-    if transient and sigma_edge is None:
-        fail("--transient: give --sigma-edge (the joint fit of the frames does not estimate the edge noise yet)")
     from capjax.distributed import check_workers
 
     try:
@@ -572,7 +627,8 @@ def fit(
     if pixel_size is None and any(f.suffix.lower() in IMAGE_SUFFIXES for f in files):
         fail("--pixel-size: needed for the images (um per pixel, or with a unit such as '65 nm')")
     stamps = _frame_times(frame_interval, first_frame_time, frame_times)
-    cells = _read_cells(files, sigma_edge, axis, units, pixel_size, mask, view.value, stamps)
+    blur = _edge_blur(edge_blur)
+    cells = _read_cells(files, sigma_edge, axis, units, pixel_size, mask, view.value, stamps, blur)
     if transient and any(k.contour is not None and k.contour.time_s is None for k in cells):
         fail(
             f"--transient: the frames of {files[0]} have no time stamps: a contour file needs a time column, "
@@ -585,15 +641,21 @@ def fit(
         from . import scenes
 
         try:
-            fit_of_scene = scenes.scene_fit(sc, n)
+            fit_of_scene = scenes.scene_fit(sc, n, free_bending=free_bending)
         except ValueError as e:
-            fail(f"{scene_file}: {e}")
+            fail(f"{scene_file}: {e}" if not str(e).startswith("--") else str(e))
         scene, starts = fit_of_scene.problem, [fit_of_scene.start]
-        if transient and sc.electric is not None:
-            fail("--transient: fits a transient in flow; a field scene's transient is not fitted yet")
+        if transient and sc.kinematic_factor_used() != 1.0:
+            # the transient's clock is t_H = mu a / E_s (`inverse.series`): another k_f rescales it
+            fail(
+                f"--transient: {scene_file} sets flow.kinematic_factor = {sc.kinematic_factor_used():g}; a transient "
+                "fit runs in t_H = mu a / E_s (kinematic_factor = 1)"
+            )
     else:
         # a held bending modulus: the scene carries bending, its kappa_b-hat set per trial (`inverse.held`)
         scene = _flow_scene(rest, 16 if n is None else n, viscosity_ratio, 1.0 if kappa_J is not None else kappa_b)
+    if max_n is not None and not (scene.n <= max_n <= 256):
+        fail(f"--max-n: must be between the fit's N = {scene.n} and 256, got {max_n}")
     stem = files[0].stem if single else BATCH_STEM
     names = [f"{stem}_fit.{ext}" for ext in ("json", "csv", "png")[: 3 if figure else 2]]
     _output_folder(out, names, overwrite or resume)
@@ -621,6 +683,8 @@ def fit(
         "scale_by_residuals": scale_by_residuals,
         "correlated_noise": correlated_noise,
         "max_steps": max_steps,
+        "edge_blur": edge_blur,
+        "max_n": max_n,
     }
     if transient:
         refused = [k for k in cells if k.obs is None]
@@ -639,7 +703,12 @@ def fit(
             out,
             figure,
             t0,
-            dict(scale_by_residuals=bool(scale_by_residuals), correlated_noise=bool(correlated_noise)),
+            dict(
+                scale_by_residuals=scale_by_residuals,
+                correlated_noise=correlated_noise,
+                **({} if max_steps is None else {"max_steps": max_steps}),
+                **({} if kappa_J is None else {"bending_modulus": kappa_J}),
+            ),
         )
     options = {**options, "units": units, "pixel_size": pixel_size, "mask": mask, "check": check}
     _fit_batch(
@@ -650,12 +719,14 @@ def fit(
         dict(
             starts=starts,
             free=free_names,
-            viscosity=viscosity,
-            strain_rate=strain_rate,
+            # a fitted bending modulus: E_s, G and kappa_b in physical units from `held.add_physical_bending`
+            viscosity=None if free_bending else viscosity,
+            strain_rate=None if free_bending else strain_rate,
             scale_by_residuals=scale_by_residuals,
             correlated_noise=correlated_noise,
             **({} if max_steps is None else {"max_steps": max_steps}),
             **({} if kappa_J is None else {"bending_modulus": kappa_J}),
+            **({} if max_n is None else {"max_n": max_n}),
         ),
         options,
         out,
@@ -678,6 +749,7 @@ def _fit_batch(single, files, cells, scene, fit_kw, options, out, stem, flags, c
     from capjax.distributed import client_for
 
     from . import batch, report
+    from .held import add_physical_bending
     from .misfit import padded_size
 
     figure, check, resume, progress = flags
@@ -722,10 +794,14 @@ def _fit_batch(single, files, cells, scene, fit_kw, options, out, stem, flags, c
         report.write_csv(out / f"{stem}_fit.csv", [r["table_row"] for r in records if r is not None])
         state["since_write"] = 0
 
+    units = options["viscosity_Pa_s"], options["strain_rate_per_s"]
+
     def on_result(cell):
         i = todo[cell.index]
         k = cells[i]
         cell.frame = k.frame
+        if cell.result is not None:  # E_s, G and kappa_b (J) of a fitted bending modulus (`inverse.held`)
+            add_physical_bending(cell.result, *units)
         records[i] = report.batch_record(str(k.file), k.obs, cell)
         if cell.result is not None and len(figure_cells) < 16:
             figure_cells.append((k.contour, k.obs, cell.result, cell.check))
@@ -802,8 +878,9 @@ def _fit_transient(
     noise_kw,
 ):
     """`capjax fit --transient`: one joint fit of all frames; JSON, CSV (a row per frame) and figure.
-    `noise_kw`: the noise options as `series.fit_series` takes them (booleans: the time-series fit
-    has no 'where needed' default; its warnings name the options)."""
+    `noise_kw`: the noise options, LM steps and held bending modulus as `series.fit_series` takes them
+    (the noise options' None: where needed, as the steady fit; without --sigma-edge the edge noise is
+    estimated from the residuals and the summary says so)."""
     import time
     import types
     import warnings as _warnings
@@ -832,11 +909,21 @@ def _fit_transient(
             )
     except ValueError as e:
         fail(str(e).replace("forcing_rate", "--strain-rate"))
+    kappa_J = noise_kw.get("bending_modulus")
+    if kappa_J is not None and res.success:  # the frames' shapes with the bending held at the fitted radius
+        scene = scene.with_physical_bending(kappa_J, viscosity * strain_rate, res.radius_um)
     theta = jnp.asarray([res.values[k] for k in scene.names])
     strain = jnp.asarray(strain_rate * np.asarray(times, float))
     r, y, ok = eqx.filter_jit(series.transient_states)(scene, theta, strain)
+    # each frame's simulated shape at its time, in the place of a forward check (`report.csv_row` reports
+    # its D where the transient reached the frame: `report.CHECK_REACHED`)
     shapes = [
-        types.SimpleNamespace(r=np.asarray(r[k]), y=np.asarray(y[k]), deformation=float(capjax.deformation(r[k], y[k])))
+        types.SimpleNamespace(
+            r=np.asarray(r[k]),
+            y=np.asarray(y[k]),
+            deformation=float(capjax.deformation(r[k], y[k])),
+            status="frame_reached",
+        )
         if bool(ok)
         else None
         for k in range(len(times))
@@ -876,7 +963,7 @@ def design(
     out: Path = typer.Option(Path("design_out"), "--out", "-o", help="output folder: OUT/design.json"),
     rest: Rest = typer.Option(Rest.sphere, "--rest", help=_REST_HELP),
     flow: Flow = typer.Option(Flow.extensional, "--flow", help="imposed flow (uniaxial extension)"),
-    n: int = typer.Option(16, "--n", help=_N_HELP),
+    n: Optional[int] = typer.Option(None, "--n", help=_N_HELP + "; default 16, or the --scene's [shape] n"),
     viscosity: Optional[float] = typer.Option(None, "--viscosity", help="outer viscosity mu in Pa s"),
     strain_rate: Optional[float] = typer.Option(None, "--strain-rate", help="strain rate e in 1/s"),
     radius_um: Optional[float] = typer.Option(None, "--radius-um", help="equivalent radius a in um"),
@@ -911,6 +998,19 @@ def design(
         "--exceed-probability",
         help="robust design: the largest probability over the range of exceeding --lysis-tension (default 0.05)",
     ),
+    field_strength_range: Optional[str] = typer.Option(
+        None,
+        "--field-strength-range",
+        help="LO:HI[:COUNT] in V/m: robust design over field strengths uniform on [LO, HI] (COUNT Gauss-Legendre "
+        "nodes, default 4) of the field scene --scene, for --target-mean-deformation",
+    ),
+    scene_file: Optional[Path] = typer.Option(
+        None,
+        "--scene",
+        help="robust design: the scene file of the forward model (a field scene for --field-strength-range, a "
+        "flow scene for --strain-rate-range); its [physical] table gives the units (radius, viscosity_out or "
+        "permittivity_out)",
+    ),
 ):
     """Choose the stiffness E_s (via Ca_f = mu e a / E_s; optionally C) by gradient so that a capsule
     in extensional flow reaches a target steady deformation, or keeps its maximum membrane
@@ -919,7 +1019,9 @@ def design(
     With --strain-rate-range LO:HI[:COUNT] the design is robust: the mean D over strain rates uniform
     on the range is --target-mean-deformation, and the maximum tension exceeds --lysis-tension with
     probability at most --exceed-probability (inverse.robust_design: Gauss-Legendre quadrature,
-    L-BFGS); forward checks at the lowest, middle and highest nodes.
+    L-BFGS); forward checks at the lowest, middle and highest nodes. --field-strength-range LO:HI[:COUNT]
+    (V/m) does the same over field strengths for the field scene --scene SCENE.toml (e.g. an RBC in the
+    paper's AC field; Ca_e grows as E0^2).
 
     Levenberg-Marquardt on log Ca_f with the exact derivative of the steady state; then a
     forward check (a plain simulation at the design, no Newton polish) reports its D and
@@ -932,6 +1034,35 @@ def design(
     --radius-um 4 --out design_out
     """
     robust = (strain_rate_range, target_mean_deformation, lysis_tension, exceed_probability)
+    if strain_rate_range is not None and field_strength_range is not None:
+        fail(
+            "--strain-rate-range, --field-strength-range: the operating conditions are strain rates (flow) or "
+            "field strengths (field): give one of them"
+        )
+    if field_strength_range is not None or scene_file is not None:
+        _design_robust_scene(
+            field_strength_range,
+            *robust,
+            scene_file,
+            dict(
+                target_deformation=target_deformation,
+                max_tension_mN_per_m=max_tension_mN_per_m,
+                strain_rate=strain_rate,
+                viscosity=viscosity,
+                radius_um=radius_um,
+                rest=rest if rest != Rest.sphere else None,
+                viscosity_ratio=viscosity_ratio if viscosity_ratio != 1.0 else None,
+                kappa_b=kappa_b or None,
+            ),
+            out=out,
+            n=n,
+            free=free,
+            c=c,
+            start=start,
+            check=check,
+            overwrite=overwrite,
+        )
+    n = 16 if n is None else n
     if any(v is not None for v in robust):
         _design_robust(
             *robust,
@@ -1026,8 +1157,9 @@ def design(
     raise typer.Exit(EXIT_OK if good else EXIT_NUMERICAL)
 
 
-def _strain_rate_range(text: str) -> tuple[float, float, int]:
-    """LO:HI[:COUNT] of --strain-rate-range (0 < LO < HI finite, COUNT an integer in 2..32, default 4)."""
+def _strain_rate_range(text: str, option: str = "--strain-rate-range", unit: str = "1/s") -> tuple[float, float, int]:
+    """LO:HI[:COUNT] of --strain-rate-range or --field-strength-range (0 < LO < HI finite, in `unit`;
+    COUNT an integer in 2..32, default 4)."""
     parts = text.split(":")
     try:
         lo, hi = float(parts[0]), float(parts[1])
@@ -1035,11 +1167,11 @@ def _strain_rate_range(text: str) -> tuple[float, float, int]:
         if len(parts) not in (2, 3):
             raise ValueError
     except (ValueError, IndexError):
-        fail(f"--strain-rate-range: expected LO:HI or LO:HI:COUNT (1/s; COUNT an integer), got {text!r}")
+        fail(f"{option}: expected LO:HI or LO:HI:COUNT ({unit}; COUNT an integer), got {text!r}")
     if not (0 < lo < float("inf") and 0 < hi < float("inf")) or lo >= hi:
-        fail(f"--strain-rate-range: needs 0 < LO < HI (finite, 1/s), got LO = {lo:g}, HI = {hi:g}")
+        fail(f"{option}: needs 0 < LO < HI (finite, {unit}), got LO = {lo:g}, HI = {hi:g}")
     if not 2 <= count <= 32:
-        fail(f"--strain-rate-range: COUNT is the number of quadrature nodes, an integer in [2, 32], got {count}")
+        fail(f"{option}: COUNT is the number of quadrature nodes, an integer in [2, 32], got {count}")
     return lo, hi, count
 
 
@@ -1060,15 +1192,7 @@ def _design_robust(
     if single["strain_rate"] is not None:
         fail("--strain-rate: give one strain rate (single-condition design) or --strain-rate-range, not both")
     lo, hi, count = _strain_rate_range(strain_rate_range)
-    if target_mean_deformation is None:
-        fail("--strain-rate-range: needs --target-mean-deformation D (the mean steady deformation over the range)")
-    if exceed_probability is not None and lysis_tension is None:
-        fail("--exceed-probability: needs --lysis-tension T (mN/m), the limit it is the probability of exceeding")
-    p = 0.05 if exceed_probability is None else exceed_probability
-    if not 0 < p < 1:
-        fail(f"--exceed-probability: must be in the open interval (0, 1), got {p!r}")
-    if lysis_tension is not None and not 0 < lysis_tension < float("inf"):
-        fail(f"--lysis-tension: must be a positive number (mN/m), got {lysis_tension!r}")
+    p = _robust_objective_options("--strain-rate-range", target_mean_deformation, lysis_tension, exceed_probability)
     mu = _positive_or_none("--viscosity", single["viscosity"])
     a = _positive_or_none("--radius-um", single["radius_um"])
     if (mu is None) != (a is None):
@@ -1080,8 +1204,6 @@ def _design_robust(
     _positive_or_none("--C", kw["c"])
     import numpy as np
 
-    import capjax
-
     from . import robust_design as rd
     from .conditions import FlowConditions
 
@@ -1092,6 +1214,45 @@ def _design_robust(
         v, w = dist.nodes()
         cond = FlowConditions(mu, float(np.exp(np.sum(w * np.log(v)))), a)
     st = {"C": kw["c"], **(starts[0] if starts else {})}
+    options = {
+        "strain_rate_range": [lo, hi, count],
+        "target_mean_deformation": target_mean_deformation,
+        "lysis_tension_mN_per_m": lysis_tension,
+        "exceed_probability": p,
+        "rest": kw["rest"].value,
+        "n": kw["n"],
+        "viscosity_Pa_s": mu,
+        "radius_um": a,
+        "viscosity_ratio": kw["viscosity_ratio"],
+        "kappa_b": kw["kappa_b"],
+        "free": list(free_names),
+        "C": kw["c"],
+        "start": st,
+    }
+    _run_robust(scene, dist, (target_mean_deformation, lysis_tension, p), free_names, st, cond, kw, options)
+
+
+def _robust_objective_options(option: str, target_mean_deformation, lysis_tension, exceed_probability) -> float:
+    """Check the robust objective's options of the range `option`; the exceedance probability (default 0.05)."""
+    if target_mean_deformation is None:
+        fail(f"{option}: needs --target-mean-deformation D (the mean steady deformation over the range)")
+    if exceed_probability is not None and lysis_tension is None:
+        fail("--exceed-probability: needs --lysis-tension T (mN/m), the limit it is the probability of exceeding")
+    p = 0.05 if exceed_probability is None else exceed_probability
+    if not 0 < p < 1:
+        fail(f"--exceed-probability: must be in the open interval (0, 1), got {p!r}")
+    if lysis_tension is not None and not 0 < lysis_tension < float("inf"):
+        fail(f"--lysis-tension: must be a positive number (mN/m), got {lysis_tension!r}")
+    return p
+
+
+def _run_robust(scene, dist, objective_options, free_names, st, cond, kw, options) -> None:
+    """Check (exit 2 naming the option), run `robust_design.design_robust`, write OUT/design.json; exits."""
+    import capjax
+
+    from . import robust_design as rd
+
+    target_mean_deformation, lysis_tension, p = objective_options
     try:
         objective = rd.RobustObjective(
             target_mean_deformation, None if lysis_tension is None else lysis_tension * 1e-3, p
@@ -1109,21 +1270,7 @@ def _design_robust(
         "capjax_version": capjax.__version__,
         "command": "design",
         "robust": True,
-        "options": {
-            "strain_rate_range": [lo, hi, count],
-            "target_mean_deformation": target_mean_deformation,
-            "lysis_tension_mN_per_m": lysis_tension,
-            "exceed_probability": p,
-            "rest": kw["rest"].value,
-            "n": kw["n"],
-            "viscosity_Pa_s": mu,
-            "radius_um": a,
-            "viscosity_ratio": kw["viscosity_ratio"],
-            "kappa_b": kw["kappa_b"],
-            "free": list(free_names),
-            "C": kw["c"],
-            "start": st,
-        },
+        "options": options,
         **res.to_dict(),
     }
     from .report import write_json
@@ -1133,6 +1280,107 @@ def _design_robust(
     typer.echo(f"wrote {path}")
     good = res.success and all(fc["status"] == "steady_state" for fc in res.forward_checks)
     raise typer.Exit(EXIT_OK if good else EXIT_NUMERICAL)
+
+
+def _design_robust_scene(
+    field_strength_range,
+    strain_rate_range,
+    target_mean_deformation,
+    lysis_tension,
+    exceed_probability,
+    scene_file,
+    given: dict,
+    **kw,
+) -> None:
+    """`capjax design --scene SCENE.toml --field-strength-range ...` (or `--strain-rate-range` with a flow
+    scene): the robust design of the scene's forward model over the range; exits."""
+    if scene_file is None:
+        fail(
+            "--field-strength-range: needs --scene FIELD.toml, the field scene (fluids, membrane, rest shape) "
+            "whose field strength ranges over it"
+        )
+    option = "--field-strength-range" if field_strength_range is not None else "--strain-rate-range"
+    if field_strength_range is None and strain_rate_range is None:
+        fail("--scene: the scene form of the robust design; give --field-strength-range or --strain-rate-range")
+    if given["target_deformation"] is not None or given["max_tension_mN_per_m"] is not None:
+        fail(
+            f"{option}: the robust design takes --target-mean-deformation (and --lysis-tension); "
+            "--target-deformation and --max-tension-mN-per-m are the single-condition design"
+        )
+    for name, key in (
+        ("--strain-rate", "strain_rate"),
+        ("--viscosity", "viscosity"),
+        ("--radius-um", "radius_um"),
+        ("--rest", "rest"),
+        ("--viscosity-ratio", "viscosity_ratio"),
+        ("--kappa-b", "kappa_b"),
+    ):
+        if given[key] is not None:
+            fail(f"{name}: the scene file {scene_file} gives the forward model and its units; edit the scene instead")
+    if field_strength_range is not None:
+        lo, hi, count = _strain_rate_range(field_strength_range, "--field-strength-range", "V/m")
+    else:
+        lo, hi, count = _strain_rate_range(strain_rate_range)
+    p = _robust_objective_options(option, target_mean_deformation, lysis_tension, exceed_probability)
+    free_names = _parse_free(kw["free"].replace("Ca_e", "Ca_f"))
+    starts = _parse_starts([kw["start"].replace("Ca_e", "Ca_f")] if kw["start"] else None)
+    _positive_or_none("--C", kw["c"])
+    if kw["n"] is not None and (kw["n"] < 8 or kw["n"] > 128 or kw["n"] % 2):
+        fail(f"--n: the number of intervals N must be even, 8..128, got {kw['n']}")
+    sc = _fit_scene(scene_file)
+    import numpy as np
+
+    from . import robust_design as rd
+    from . import scenes
+    from .conditions import FieldConditions, FlowConditions
+
+    field = sc.electric is not None
+    if field != (field_strength_range is not None):
+        what = "a field scene" if field else "a flow scene"
+        fail(f"{option}: {scene_file} is {what}; give {'--field-strength-range' if field else '--strain-rate-range'}")
+    try:
+        scenes.forcing(sc)  # the scene's tables the design cannot take, named
+        phys = {} if sc.physical is None else dict(sc.physical.si)
+        if "bending_modulus" in phys:
+            raise ValueError(
+                "physical.bending_modulus: the robust design holds kappa_b / (a^2 E_s) fixed while E_s is "
+                "designed, not kappa_b; give membrane.kappa_b instead"
+            )
+    except ValueError as e:
+        fail(f"{scene_file}: {e}")
+    cap = "Ca_e" if field else "Ca_f"
+    free_names = tuple(cap if k == "Ca_f" else k for k in free_names)
+    st = {"C": kw["c"], **{(cap if k == "Ca_f" else k): v for k, v in (starts[0] if starts else {}).items()}}
+    dist = rd.UniformRange(lo, hi, count)
+    v, w = dist.nodes()
+    reference = float(np.exp(np.sum(w * np.log(v))))  # the nodes' geometric mean
+    a = None if "radius" not in phys else phys["radius"] * 1e6
+    cond = None
+    if field and a is not None and "permittivity_out" in phys:
+        cond = FieldConditions(phys["permittivity_out"], reference, a)
+    elif not field and a is not None and "viscosity_out" in phys:
+        cond = FlowConditions(phys["viscosity_out"], reference, a)
+    if lysis_tension is not None and cond is None:
+        fail(
+            f"--lysis-tension: {scene_file} needs [physical] radius and "
+            f"{'permittivity_out' if field else 'viscosity_out'}: the tension scale of the forcing"
+        )
+    try:  # last: building a field problem takes seconds
+        problem = scenes.scene_fit(sc, kw["n"]).problem
+    except ValueError as e:
+        fail(f"{scene_file}: {e}")
+    options = {
+        "scene": str(scene_file),
+        ("field_strength_range" if field else "strain_rate_range"): [lo, hi, count],
+        "target_mean_deformation": target_mean_deformation,
+        "lysis_tension_mN_per_m": lysis_tension,
+        "exceed_probability": p,
+        "n": problem.n,
+        "free": list(free_names),
+        "C": kw["c"],
+        "start": st,
+    }
+    _run_robust(problem, dist, (target_mean_deformation, lysis_tension, p), free_names, st, cond, kw, options)
 
 
 # last: `capjax.cli` loads this module (its entry point) at its own import, so it must find

@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import time
 
+import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -17,7 +18,7 @@ from jaxtyping import Array, Float
 from capjax.cache import StoredFunction
 from capjax.capsule import CapsuleModel
 from capjax.geometry.meridian import deformation, geometry
-from capjax.integrate import SolveOptions, Status, simulate
+from capjax.integrate import SolveOptions, Status, StiffnessRule, simulate
 from capjax.membrane import traction
 
 from .derivative import STORED_SOURCES
@@ -100,15 +101,20 @@ def forward_check(
 ) -> ForwardCheck:
     """Plain `simulate` of `scene` at `theta` from the rest shape to its steady-state event (no
     Newton polish), with tighter tolerances than the design's solves (`options`, with the scene's
-    solver); D and the maximum tension
+    solver, or where that is the explicit Tsit5 the one `StiffnessRule` picks); D and the maximum tension
     of the final state, and, given the `objective` and its `target`, the relative error.
 
     At N = 12 the discretisation leaks volume at ~1e-6 / t_H, so the rate never falls much
     below that: keep `steady_tol` >= 1e-5 there (1e-6 ran to t1 at D ~ 0.2)."""
     theta = jnp.asarray(theta, dtype=jnp.float64)
-    options = eqx.tree_at(lambda o: o.solver, options, scene.options.solver)
+    solver = scene.options.solver
+    # the scene's explicit default cannot finish a stiff check (bending at large N, C >~ 50): the check
+    # takes the solver `capjax run` would ("auto"), which is Tsit5 again where the scene is not stiff
+    solver = StiffnessRule() if isinstance(solver, (diffrax.Tsit5, StiffnessRule)) else solver
+    options = eqx.tree_at(lambda o: o.solver, options, solver)
     if options.steady_tol is None:
         raise ValueError("forward_check: options.steady_tol is None; the check runs to the steady-state event")
+    options, _ = options.resolve(scene.model(theta))
     t0 = time.perf_counter()
     r, y, d, t, g, rate, tf, ns, mask, res = jax.block_until_ready(_forward(scene, theta, float(t1), options))
     wall = time.perf_counter() - t0
@@ -120,7 +126,7 @@ def forward_check(
         t_final=float(tf),
         num_steps=int(ns),
         max_rate=float(rate),
-        steady_tol=float(options.steady_tol),
+        steady_tol=float(options.steady_tol),  # pyright: ignore[reportArgumentType] (checked above)
         wall_s=wall,
         r=np.asarray(r),
         y=np.asarray(y),

@@ -44,11 +44,11 @@ from .derivative import (
     steady_jit,
 )
 from .driver import checked_starts, lm_runner, multistart
-from .held import fit_holding_bending
+from .held import add_physical_bending, fit_holding_bending
 from .noise import CORRELATION_FACTOR_LIMIT, DEFAULT_NOISE, residual_correlation_factor
 from .observe import Observation
 from .problems import AbstractFitProblem
-from .resolution import under_resolution_warning
+from .resolution import RESOLVED_SE, finer_rung, measured_bias, under_resolution_warning
 from .result import FitResult, fitted_shape
 from .steady import UNSTABLE_RATE, Steady, WarmStart, implicit_steady, steady_growth_rate
 from .uncertainty import Uncertainty
@@ -161,6 +161,7 @@ def fit(
     continuation: bool = True,
     pad_to: int | None = None,
     bending_modulus: float | None = None,
+    max_n: int = 96,
 ) -> FitResult:
     """Levenberg–Marquardt fit of the steady shape of `scene` to `obs`.
 
@@ -194,7 +195,15 @@ def fit(
       The warm state follows LM's accepted iterate, step by step (`lm_runner(follow=...)`).
       The estimate's steady state is checked for stability (`steady_growth_rate`).
     - `pad_to`: pad the observed points to this many (at least their count) instead of their
-      bucket `misfit.padded_size`; cells padded alike share one compiled solve (`inverse.batch`)."""
+      bucket `misfit.padded_size`; cells padded alike share one compiled solve (`inverse.batch`).
+    - `max_n`: where the model's discretisation could bias the estimate by more than a standard
+      error (`resolution.discretisation_bias_bound`), or the residuals are structured, the bias is
+      measured on the next N of the ladder (`resolution.measured_bias`); above `resolution.RESOLVED_SE`
+      the fit is redone there, from the estimate, up to N = `max_n`; still under-resolved there, it is
+      not converged, and its message says why. `max_n` = the scene's N turns the refinement off (the
+      bias is still measured)."""
+    if not (isinstance(max_n, int) and max_n >= scene.n):
+        raise ValueError(f"max_n: must be an integer >= the scene's N = {scene.n}, got {max_n!r}")
     if bending_modulus is not None:
         return fit_holding_bending(
             fit,
@@ -288,9 +297,52 @@ def fit(
     sigma_fit_um = obs.sigma_edge_um if obs.sigma_given else unc.noise.get("sigma_edge_from_residuals_um", math.nan)
     coarse = (
         under_resolution_warning(st_fit.r, st_fit.y, scene.n, sigma_fit_um / obs.radius_um, m_obs)
-        if ok and math.isfinite(sigma_fit_um)
+        if ok and math.isfinite(sigma_fit_um) and unc.covariance is not None
         else None
     )
+    finer = finer_rung(scene.n)
+    # the bound is loose, and the tail does not see every discretisation error (the quadrature's, the
+    # solve's): where it or the residuals' structure says the model may be too coarse, measure the bias
+    suspect = coarse is not None or (structured and ok and unc.covariance is not None)
+    if suspect and finer is not None:
+        bias = measured_bias(scene, theta, st_fit, data, best.jac, unc.covariance, m_obs, finer)
+        worst = math.inf if bias is None else float(np.max(np.abs(bias)))
+        moved = "its steady state failed" if bias is None else f"the estimate moves by {worst:.2g} se"
+        if worst <= RESOLVED_SE:
+            unc.notes.append(
+                f"resolution checked at N = {finer}: {moved} (at most {RESOLVED_SE:g}): "
+                f"N = {scene.n} resolves these data"
+            )
+            coarse = None
+        elif finer <= max_n:
+            refined = fit(
+                obs,
+                scene.at_resolution(finer),
+                starts=[values],
+                free=free,
+                method=method,
+                max_steps=max_steps,
+                rtol=rtol,
+                atol=atol,
+                viscosity=viscosity,
+                strain_rate=strain_rate,
+                scale_by_residuals=scale_by_residuals,
+                correlated_noise=correlated_noise,
+                restarts=restarts,
+                continuation=continuation,
+                pad_to=pad_to,
+                max_n=max_n,
+            )
+            why = f"at N = {finer} {moved} (> {RESOLVED_SE:g})"
+            refined.notes.insert(0, f"refined from N = {scene.n} to {finer}: {why}")
+            return refined
+        else:
+            coarse = (
+                f"under-resolved at N = {scene.n}, the largest allowed (max_n = {max_n}): at N = {finer} {moved} "
+                f"(> {RESOLVED_SE:g}); no modulus is reported as converged from this model"
+            )
+            unc.success = False
+            unc.message = coarse
     if coarse is not None:
         unc.warnings.append(coarse)
     if growth > UNSTABLE_RATE:
@@ -305,7 +357,7 @@ def fit(
     # silhouette hides the dimples, so its solid is larger than the cell: `inverse.views`)
     radius_um = obs.radius_um * obs.view.radius_ratio(st_fit.r, st_fit.y) if ok else obs.radius_um
     phys = unc.physical(values, names, radius_um, viscosity, strain_rate) if ok else {}
-    return FitResult.from_best(
+    result = FitResult.from_best(
         best,
         unc,
         sigma_um=obs.sigma * obs.radius_um,
@@ -322,6 +374,8 @@ def fit(
         starts_tried=tried,
         growth_rate=growth,
     )
+    # a fitted bending modulus in J, with E_s and G (`inverse.held`)
+    return add_physical_bending(result, viscosity, strain_rate) if ok and viscosity and strain_rate else result
 
 
 __all__ = ["fit", "small_deformation_start"]

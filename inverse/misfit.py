@@ -53,12 +53,14 @@ class ObservedPoints(eqx.Module):
     """The arrays of an `Observation` the misfit needs, as a pytree (traced, not baked into a jit).
 
     Padding points (from `of(obs, pad=True)`) repeat the last observed point with weight 0: their
-    residual and its derivative are exactly 0, so they change neither chi2 nor the Jacobian."""
+    residual and its derivative are exactly 0, so they change neither chi2 nor the Jacobian.
+    `blur`: the image's edge blur in units of the observation's radius (`inverse.views`)."""
 
     r: Float[Array, " m"]
     y: Float[Array, " m"]
     weights: Float[Array, " m"]
     sigma: Float[Array, ""]
+    blur: Float[Array, ""]
     view: AbstractView = eqx.field(static=True, default=Silhouette())
 
     @classmethod
@@ -69,7 +71,8 @@ class ObservedPoints(eqx.Module):
             extra = (padded_size(r.size) if size is None else max(int(size), r.size)) - r.size
             r, y = (np.concatenate([v, np.full(extra, v[-1])]) for v in (r, y))
             w = np.concatenate([w, np.zeros(extra)])
-        return cls(jnp.asarray(r), jnp.asarray(y), jnp.asarray(w), jnp.asarray(obs.sigma), obs.view)
+        blur = float(getattr(obs, "edge_blur_um", 0.0)) / float(obs.radius_um)
+        return cls(jnp.asarray(r), jnp.asarray(y), jnp.asarray(w), jnp.asarray(obs.sigma), jnp.asarray(blur), obs.view)
 
     @property
     def count(self):
@@ -79,7 +82,7 @@ class ObservedPoints(eqx.Module):
 
 @jax.jit
 def _points_residuals(r_nodes, y_nodes, points: ObservedPoints) -> Float[Array, " m"]:
-    return points.view.residuals(r_nodes, y_nodes, points.r, points.y, points.weights, points.sigma)
+    return points.view.residuals(r_nodes, y_nodes, points.r, points.y, points.weights, points.sigma, points.blur)
 
 
 def observation_residuals(r_nodes, y_nodes, obs) -> Float[Array, " m"]:

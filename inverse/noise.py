@@ -48,15 +48,24 @@ def residual_correlation_factor(rho: np.ndarray, max_lag: int = 25) -> float:
 
 
 def gauss_newton_step_in_se(jac: np.ndarray, rho: np.ndarray) -> float:
-    """max_i |dp_i| / se_i of the Gauss–Newton step dp = -(J^T J)^-1 J^T rho (0 at a minimum)."""
-    jtj = jac.T @ jac
+    r"""How far the Gauss–Newton step $dp=-(J^TJ)^{-1}J^T\rho$ goes, in standard errors (0 at a minimum):
+    $\max_i|dp_i|/se_i$, over the directions the data determine. With $J=U\Sigma V^T$ the step along
+    the principal direction $v_k$ is $u_k^T\rho$ of its standard error; directions whose
+    $\sigma_k^2$ is below $\sigma_{max}^2/$`FISHER_CONDITION_LIMIT` (a parameter the data do not determine,
+    `Identifiability`) are left out: their step is round-off, and it would leak into the others
+    through the inverse of a numerically singular $J^TJ$."""
     try:
-        cov = np.linalg.inv(jtj)
+        u, sv, vt = np.linalg.svd(jac, full_matrices=False)
     except np.linalg.LinAlgError:
         return math.inf
-    dp = -cov @ (jac.T @ rho)
-    se = np.sqrt(np.maximum(np.diag(cov), 1e-300))
-    return float(np.max(np.abs(dp) / se))
+    if not (sv.size and sv[0] > 0 and np.all(np.isfinite(sv))):
+        return math.inf
+    keep = sv**2 >= sv[0] ** 2 / FISHER_CONDITION_LIMIT
+    if np.all(keep):  # the per-parameter form of the docstring
+        cov = vt.T @ np.diag(sv**-2) @ vt
+        dp = -cov @ (jac.T @ rho)
+        return float(np.max(np.abs(dp) / np.sqrt(np.maximum(np.diag(cov), 1e-300))))
+    return float(np.max(np.abs(u[:, keep].T @ rho)))
 
 
 # the nominal edge noise of a fit without a given sigma_edge is at least this fraction of the

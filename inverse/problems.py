@@ -92,6 +92,30 @@ class AbstractFitProblem(eqx.Module):
             lambda s: s.bending_per_capillary, self, jnp.asarray(beta, jnp.float64), is_leaf=lambda x: x is None
         )
 
+    def at_resolution(self, n: int) -> "AbstractFitProblem":
+        """This problem on `n` intervals: the rest shape on its spectral interpolant
+        (`geometry.spectral.resample`; exact for the sphere and Evans–Fung's discocyte, trigonometric
+        polynomials of low degree, and for any refinement of a shape made at this N), the model
+        rebuilt around it with the same law, forcing, bending and controls."""
+        from capjax.geometry import spectral
+
+        rest_r = spectral.resample(self.rest_r, spectral.ODD, n)
+        rest_y = spectral.resample(self.rest_y, spectral.EVEN, n)
+        m = self.base_model
+        model = CapsuleModel.create(
+            rest_r,
+            rest_y,
+            m.law,
+            m.farfield,
+            m.bending,
+            viscosity_ratio=1.0 if m.viscosity_ratio is None else m.viscosity_ratio,  # pyright: ignore[reportArgumentType]
+            kinematic_factor=m.kinematic_factor,  # pyright: ignore[reportArgumentType]
+            filter_velocity=m.filter_velocity,
+            electric=m.electric,
+            conserve_volume=m.conserve_volume,
+        )
+        return eqx.tree_at(lambda s: (s.rest_r, s.rest_y, s.base_model), self, (rest_r, rest_y, model))
+
     def _held(self, model: CapsuleModel, ca) -> CapsuleModel:
         """`model` with the physically held constants at the capillary number `ca`."""
         if self.bending_per_capillary is None:

@@ -37,6 +37,7 @@ CSV_COLUMNS = (
     "rms_distance_um",
     "sigma_edge_um",
     "sigma_edge_from",
+    "edge_blur_um",
     "fisher_condition",
     "not_determined",
     "score_test_p",
@@ -49,6 +50,10 @@ CSV_COLUMNS = (
     "status",
     "message",
 )
+
+
+# the forward check's statuses with a shape to compare: a steady state, or a transient at its frame's time
+CHECK_REACHED = ("steady_state", "frame_reached")
 
 
 def observation_record(obs, frame=None) -> dict:
@@ -64,8 +69,10 @@ def observation_record(obs, frame=None) -> dict:
         "n_input_points": obs.n_input,
         "sigma_edge_um": obs.sigma_edge_um,
         "sigma_given": getattr(obs, "sigma_given", True),  # False: sigma_edge_um is the nominal start
+        "edge_blur_um": getattr(obs, "edge_blur_um", 0.0),  # the edge blur the misfit corrects (0: none)
         "deformation": obs.deformation(),
         "units": {
+            "edge_blur_um": "um",
             "radius_um": "um",
             "centre_um": "um",
             "asymmetry_um": "um",
@@ -154,11 +161,13 @@ def csv_row(obs, result, check=None, frame=None, *, status: str | None = None, w
         # the edge noise the errors rest on: the given one, or the residuals' estimate
         "sigma_edge_um": noise.get("sigma_edge_um" if given else "sigma_edge_from_residuals_um", ""),
         "sigma_edge_from": ("given" if given else "residuals") if noise else "",
+        "edge_blur_um": getattr(obs, "edge_blur_um", 0.0),
         "fisher_condition": result.identifiability.get("fisher_condition_number", ""),
         "not_determined": "; ".join(f"{k}: {why}" for k, why in nd.items()),
         "score_test_p": result.score_test.get("p_value", ""),
         "observed_D": obs.deformation(),
-        "fitted_D_forward": "" if check is None else check.deformation,
+        # a check that ended before its steady state (or before a transient's frame) has no D to compare
+        "fitted_D_forward": "" if check is None or check.status not in CHECK_REACHED else check.deformation,
         "success": result.success,
         "lm_steps": result.n_steps,
         "wall_s": result.wall_s,

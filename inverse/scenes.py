@@ -12,7 +12,9 @@ modulus given physically is held so (`inverse.held`), not as $\hat\kappa_b$ of t
 
 `--free` names: `young_modulus` (or `E_s`) and `shear_modulus` (or `G`) both free the capillary number
 (one of $E_s$ and $G$ fixes the other at given $C$: $G=E_s(1+C)/(2(1+2C))$), `C` the dilatation ratio;
-`Ca_f`/`Ca_e` are accepted as they are. `bending_modulus` is not fitted yet (refused with the reason).
+`Ca_f`/`Ca_e` are accepted as they are. `bending_modulus` fits $\kappa_b$ too (`inverse.held.with_free_bending`:
+the parameter $\beta=\kappa_b/(\tau a^3)$, started from the scene's $\hat\kappa_b/Ca$, i.e. its physical
+$\kappa_b$); it needs a scene with bending and the stress scale $\tau$ of a `[physical]` table.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import dataclasses
 import capjax
 from capjax.units import EPS0
 
+from .held import BENDING_NAME, with_free_bending
 from .problems import AbstractFitProblem, ExtensionalFlowScene, FieldScene
 
 MODULUS_NAMES = ("young_modulus", "E_s", "shear_modulus", "G")
@@ -31,7 +34,8 @@ MODULUS_NAMES = ("young_modulus", "E_s", "shear_modulus", "G")
 class SceneFit:
     """What a scene file gives the fit: the `problem`, the viscosity (Pa s) and the rate (1/s) whose
     product is the stress scale tau (`None` without a `[physical]` table), the bending modulus (J)
-    to hold, and the start (the scene's capillary number at its own radius, and C)."""
+    to hold (None where it is fitted), and the start (the scene's capillary number at its own
+    radius, and C; with the bending modulus fitted, its beta = kappa_b-hat / Ca)."""
 
     problem: AbstractFitProblem
     viscosity: float | None
@@ -81,14 +85,17 @@ def forcing(scene: capjax.Scene) -> tuple[str, float | None, float | None, float
     return capillary, mu, rate, kappa_J
 
 
-def scene_fit(scene: capjax.Scene, n: int | None = None) -> SceneFit:
-    """The fit problem of `scene` (at `n` intervals, default the scene's), built (`forcing` first)."""
+def scene_fit(scene: capjax.Scene, n: int | None = None, free_bending: bool = False) -> SceneFit:
+    """The fit problem of `scene` (at `n` intervals, default the scene's), built (`forcing` first);
+    `free_bending`: with the bending modulus fitted (`inverse.held.with_free_bending`)."""
     scene.check_fixed_resolution("a fit")
     capillary, mu, rate, kappa_J = forcing(scene)
+    if free_bending:
+        check_free_bending(scene, rate)
     shape = scene.shape if n is None else dataclasses.replace(scene.shape, n=n)
     rest = shape.rest_shape()
     bending = scene.membrane.bending()
-    if kappa_J is not None:  # held physically: kappa-hat follows each trial (the 1.0 is replaced)
+    if kappa_J is not None and not free_bending:  # held physically: kappa-hat follows each trial (1.0 replaced)
         bending = capjax.Bending(1.0, scene.membrane.c0)
     if scene.electric is None:
         problem = ExtensionalFlowScene.create(
@@ -107,7 +114,26 @@ def scene_fit(scene: capjax.Scene, n: int | None = None) -> SceneFit:
         ca = scene.electric.Ca_e
     assert ca is not None  # a flow scene has Ca_f, a field scene Ca_e (`capjax.Scene` checks them)
     start = {capillary: float(ca), "C": float(scene.membrane.C)}
+    if free_bending:  # beta = kappa_b / (tau a^3) = kappa_b-hat / Ca at the scene's own E_s and radius
+        problem = with_free_bending(problem)
+        start[BENDING_NAME] = float(scene.membrane.kappa_b) / float(ca)
+        kappa_J = None
     return SceneFit(problem, mu, rate, kappa_J, start, scene)
+
+
+def check_free_bending(scene: capjax.Scene, rate: float | None) -> None:
+    """A ValueError naming the scene's field where its bending modulus cannot be fitted: no bending,
+    or no stress scale to give it in J (`forcing`'s rate None)."""
+    if not scene.membrane.kappa_b:
+        raise ValueError(
+            "--free bending_modulus: the scene has no bending to fit; give membrane.kappa_b or "
+            "physical.bending_modulus (its start)"
+        )
+    if rate is None:
+        raise ValueError(
+            "--free bending_modulus: needs the stress scale of the forcing to give kappa_b in J "
+            "(physical.viscosity_out with strain_rate, or permittivity_out with field_strength)"
+        )
 
 
 def free_names(free: str, capillary: str) -> tuple[str, ...]:
@@ -119,15 +145,12 @@ def free_names(free: str, capillary: str) -> tuple[str, ...]:
             key = capillary
         elif name == "C":
             key = "C"
-        elif name == "bending_modulus":
-            raise ValueError(
-                "--free: bending_modulus is not fitted yet (one steady shape hardly determines it next to "
-                "E_s); it is held at the scene's physical.bending_modulus"
-            )
+        elif name == BENDING_NAME:
+            key = BENDING_NAME
         else:
             raise ValueError(
                 f"--free: {name!r} is not a quantity of this scene; choose from "
-                f"{', '.join((*MODULUS_NAMES, 'C', capillary))}"
+                f"{', '.join((*MODULUS_NAMES, 'C', BENDING_NAME, capillary))}"
             )
         if key not in out:
             out.append(key)
@@ -136,4 +159,4 @@ def free_names(free: str, capillary: str) -> tuple[str, ...]:
     return tuple(out)
 
 
-__all__ = ["MODULUS_NAMES", "SceneFit", "forcing", "free_names", "scene_fit"]
+__all__ = ["MODULUS_NAMES", "SceneFit", "check_free_bending", "forcing", "free_names", "scene_fit"]

@@ -21,10 +21,18 @@ constant residual `FAILED_RESIDUAL`, so LM rejects it.
 
 Scenes with a membrane charge state (non-periodic field scenes) are refused: their charging
 runs on its own clock, which the rescaling would distort.
+
+**Noise.** Without a given sigma_edge (`Observation.sigma_given` False for every frame) all frames
+share one nominal edge noise, the median of their nominal ones (`inverse.noise.nominal_edge_noise_um`),
+so that the residuals of every frame are in the same unit and the noise estimated from them,
+$\hat\sigma=\sigma_0\sqrt{\chi^2/(M-k)}$, is the series' (the result's notes say so). The noise
+options default to `noise.DEFAULT_NOISE`, those of the steady fit. A bending modulus given
+physically is held so (`bending_modulus`, `inverse.held.fit_series_holding_bending`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import time
 import warnings
@@ -42,6 +50,8 @@ from . import misfit as _misfit
 from .derivative import FAILED_RESIDUAL
 from .driver import checked_starts, lm_runner, multistart
 from .fit import small_deformation_start
+from .held import BENDING_NAME, add_physical_bending, fit_series_holding_bending
+from .noise import DEFAULT_NOISE
 from .observe import Observation
 from .problems import AbstractFitProblem
 from .result import FitResult, fitted_shape
@@ -89,6 +99,21 @@ def _check(observations, times_s, forcing_rate, scene):
     if not (np.isfinite(forcing_rate) and forcing_rate > 0):
         raise ValueError(f"forcing_rate: must be finite and > 0 (1/s; valid range (0, inf)), got {forcing_rate!r}")
     return obs, t
+
+
+def common_nominal_noise(observations: Sequence[Observation]) -> tuple[list[Observation], bool]:
+    """The frames, and whether their sigma_edge was given: where none was (no frame's), every frame's
+    noise is replaced by the median of their nominal ones (module doc); a mix of given and nominal
+    noise is refused (ValueError)."""
+    obs = list(observations)
+    given = [bool(o.sigma_given) for o in obs]
+    if all(given):
+        return obs, True
+    if any(given):
+        raise ValueError("observations: give sigma_edge for every frame or for none (then it is estimated)")
+    common = float(np.median([o.sigma_edge_um for o in obs]))
+    # sigma is sigma_edge in units of a, reduced by the frame's averaging: it scales with sigma_edge
+    return [dataclasses.replace(o, sigma=o.sigma * common / o.sigma_edge_um, sigma_edge_um=common) for o in obs], False
 
 
 def transient_states(
@@ -148,9 +173,10 @@ def fit_series(
     rtol: float = 1e-4,
     atol: float = 1e-4,
     solver_rtol: float = 1e-7,
-    scale_by_residuals: bool = False,
-    correlated_noise: bool = False,
+    scale_by_residuals: bool | None = DEFAULT_NOISE.scale_by_residuals,
+    correlated_noise: bool | None = DEFAULT_NOISE.correlated_noise,
     restarts: int = 2,
+    bending_modulus: float | None = None,
 ) -> FitResult:
     """Levenberg–Marquardt fit of the transient of `scene` to the frames `observations`.
 
@@ -159,8 +185,32 @@ def fit_series(
     - `starts`, `free`, `scale_by_residuals`, `correlated_noise`, `restarts`: as in `inverse.fit.fit`
       (default start: the small-deformation estimate from the last frame, at C = 1).
     - `viscosity` (Pa s): gives E_s = mu s a / Ca and G.
-    The result's `n_steps` counts LM steps; its shape fields hold the last frame's fit."""
+    - `bending_modulus` (J): hold the bending modulus physically (`inverse.held`; needs `viscosity`
+      and a scene with bending).
+    Without a given sigma_edge the frames share one nominal noise and the noise is estimated from the
+    residuals (module doc). The result's `n_steps` counts LM steps; its shape fields hold the last
+    frame's fit."""
     obs, t = _check(observations, times_s, forcing_rate, scene)
+    if bending_modulus is not None:
+        return fit_series_holding_bending(
+            fit_series,
+            obs,
+            scene,
+            bending_modulus,
+            forcing_rate,
+            viscosity,
+            times_s=t,
+            starts=starts,
+            free=free,
+            max_steps=max_steps,
+            rtol=rtol,
+            atol=atol,
+            solver_rtol=solver_rtol,
+            scale_by_residuals=scale_by_residuals,
+            correlated_noise=correlated_noise,
+            restarts=restarts,
+        )
+    obs, sigma_given = common_nominal_noise(obs)
     names = scene.names
     free, starts = checked_starts(names, free, starts, small_deformation_start(obs[-1], scene))
     frames = Frames.of(obs, t, forcing_rate)
@@ -196,6 +246,7 @@ def fit_series(
         correlated_noise,
         restarts,
         what="transient up to the last frame",
+        sigma_given=sigma_given,
     )
     for w in unc.warnings:
         warnings.warn(w, stacklevel=2)
@@ -203,8 +254,10 @@ def fit_series(
     # of its view at the last frame's fitted shape, the cell's volume being the same in every frame)
     ratio = obs[-1].view.radius_ratio(r_last, y_last) if ok else 1.0
     a_um = float(np.mean([o.radius_um for o in obs])) * ratio
-    phys = unc.physical(values, names, a_um, viscosity, forcing_rate) if ok else {}
-    return FitResult.from_best(
+    # a fitted bending modulus: `Uncertainty.physical` knows Ca and C only (`held.add_physical_bending`)
+    free_bending = BENDING_NAME in free
+    phys = unc.physical(values, names, a_um, viscosity, forcing_rate) if ok and not free_bending else {}
+    result = FitResult.from_best(
         best,
         unc,
         sigma_um=float(np.mean([o.sigma * o.radius_um for o in obs])),
@@ -220,3 +273,4 @@ def fit_series(
         radius_um=a_um,
         starts_tried=[o.record() for o in outcomes],
     )
+    return add_physical_bending(result, viscosity, forcing_rate) if ok and free_bending else result

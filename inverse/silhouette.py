@@ -39,7 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .curve import NEWTON_ITERATIONS, closest_on_arc, meridian_curve
+from .curve import NEWTON_ITERATIONS, meridian_curve
 
 _GRID = 16  # grid points per mode for the extremes of y, refined by Newton
 _GAUSS = 64  # Gauss-Legendre points per unit of N for the silhouette's volume
@@ -67,7 +67,8 @@ def extremes(a: Float[Array, " n1"]) -> tuple[Array, Array]:
     return th[0], th[1]
 
 
-def _gauss(n: int, lo, hi):
+def arc_quadrature(n: int, lo, hi):
+    """Gauss–Legendre angles and weights on [`lo`, `hi`] for integrands on the meridian of `n` intervals."""
     x, w = np.polynomial.legendre.leggauss(_GAUSS + 4 * n)
     half = 0.5 * (hi - lo)
     return lo + half * (jnp.asarray(x) + 1.0), half * jnp.asarray(w)
@@ -78,7 +79,7 @@ def volume_and_centroid(b, a, top, bottom) -> tuple[Array, Array]:
     $-\frac{\pi}{V_s}\int r^2yy'\,d\theta$ of the silhouette's solid (Gauss–Legendre on the arc: its
     integrand is analytic there)."""
     n = a.shape[-1] - 1
-    th, w = _gauss(n, top, bottom)
+    th, w = arc_quadrature(n, top, bottom)
     (r, y), (_, dy), _ = meridian_curve(b, a, th)
     vol = -np.pi * jnp.sum(w * r**2 * dy)
     return vol, -np.pi * jnp.sum(w * r**2 * y * dy) / vol
@@ -92,18 +93,6 @@ def frame(b, a) -> tuple[Array, Array, tuple[Array, Array]]:
     top, bottom = extremes(a)
     vol, yc = volume_and_centroid(b, a, top, bottom)
     return jnp.cbrt(4.0 * np.pi / 3.0 / vol), yc, (top, bottom)
-
-
-def signed_distance(b, a, pr, py, top, bottom) -> Float[Array, " m"]:
-    r"""Signed distance (positive outside) of the points $(p_r\ge0, p_y)$ from the half outline
-    (caps and arc) of the silhouette of the coefficients `(b, a)` with extremes `(top, bottom)`."""
-    _, d_arc, e_arc = closest_on_arc(b, a, pr, py, top, bottom)
-    (re, ye), _, _ = meridian_curve(b, a, jnp.stack([top, bottom]))  # the caps' ends
-    d_top, d_bot = py - ye[0], ye[1] - py
-    re = jax.lax.stop_gradient(re)
-    e_top = jnp.where(pr <= re[0], jnp.abs(d_top), jnp.inf)
-    e_bot = jnp.where(pr <= re[1], jnp.abs(d_bot), jnp.inf)
-    return jnp.where((e_top < e_arc) & (e_top <= e_bot), d_top, jnp.where(e_bot < e_arc, d_bot, d_arc))
 
 
 def outline(b, a, count: int = 400) -> tuple[np.ndarray, np.ndarray]:
@@ -133,4 +122,4 @@ def is_simple(b, a, tol: float = 1e-6) -> bool:
     return bool(np.all(np.asarray(dy) <= tol * max(1.0, float(np.max(np.abs(dy))))))
 
 
-__all__ = ["extremes", "frame", "is_simple", "outline", "signed_distance", "volume_and_centroid"]
+__all__ = ["arc_quadrature", "extremes", "frame", "is_simple", "outline", "volume_and_centroid"]

@@ -252,7 +252,7 @@ class Uncertainty:
         # log G = log E_s + log(1+C) - log(1+2C): gradient in (log Ca, log C)
         dlc = c / (1.0 + c) - 2.0 * c / (1.0 + 2.0 * c)
         grad = {names[0]: -1.0, "C": dlc}
-        gv = np.array([grad[k] for k in self.free])
+        gv = np.array([grad.get(k, 0.0) for k in self.free])
         cov = self.covariance
         var = float(gv @ cov @ gv) if cov is not None and cov.size else 0.0
         out["G"] = {"value": g * 1e6, "units": "uN/m", "rel_stderr": math.sqrt(max(var, 0.0))}

@@ -43,7 +43,12 @@ def test_field_scene_rate_is_the_maxwell_stress_over_the_viscosity():
 
 @pytest.mark.parametrize(
     "free, expected",
-    [("young_modulus", ("Ca_e",)), ("shear_modulus,C", ("Ca_e", "C")), ("E_s,G,C", ("Ca_e", "C"))],
+    [
+        ("young_modulus", ("Ca_e",)),
+        ("shear_modulus,C", ("Ca_e", "C")),
+        ("E_s,G,C", ("Ca_e", "C")),
+        ("young_modulus,bending_modulus", ("Ca_e", "bending_modulus")),
+    ],
 )
 def test_free_names_are_physical(free, expected):
     assert scenes.free_names(free, "Ca_e") == expected
@@ -52,7 +57,7 @@ def test_free_names_are_physical(free, expected):
 @pytest.mark.parametrize(
     "free, match",
     [
-        ("bending_modulus", "bending_modulus is not fitted yet"),
+        ("bending_modulus", "must include the modulus"),
         ("viscosity", "'viscosity' is not a quantity of this scene"),
         ("C", "must include the modulus"),
     ],
@@ -67,7 +72,7 @@ def test_bad_free_names_are_refused(free, match):
     [
         ("rbc_extensional_physical.toml", ("--viscosity", "1e-3"), "--viscosity: the scene file"),
         ("rbc_extensional_physical.toml", ("--kappa-b", "0.01"), "--kappa-b: the scene file"),
-        ("rbc_extensional_physical.toml", ("--free", "bending_modulus"), "bending_modulus is not fitted yet"),
+        ("rbc_extensional_physical.toml", ("--free", "bending_modulus"), "must include the modulus"),
         ("rbc_ac_physical.toml", ("--free", "Ca_f"), "'Ca_f' is not a quantity of this scene"),
         ("dc_sigma10_Ca0.5.toml", (), "electric.periodic: the fit takes a field scene"),
         ("missing.toml", (), "no such scene file"),

@@ -94,14 +94,10 @@ def test_readme_command_fits_the_ac_field_example(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="the 50 % edge of the blurred image lies s^2 kappa / 2 inside the true one at the cell's sharp "
-    "poles (0.15 um PSF: -23 nm in length, measured): E_s +0.26 % = 6 se (se 0.044 %), the same at N = 48",
-)
 def test_readme_command_fits_the_extensional_example(tmp_path):
-    """The extensional example's README command: E_s 8.021 uN/m +/- 0.044 % against 8.0 (measured at
-    N = 32 and at N = 48 alike, so not the model's resolution): the PSF bias of the outline, which the
-    observation model does not correct, exceeds the tiny statistical error of a 1 % noise image."""
+    """The extensional example's README command: E_s 7.997 uN/m +/- 0.043 % against 8.0 (-0.9 se).
+    Without the edge-blur model (`inverse.views`) it was 8.021 (+0.26 % = +6 se) at N = 32 and 48
+    alike: the 50 % edge of the 0.15 um PSF image lies kappa s^2 / 2 inside the true one, 23 nm at
+    the cell's sharp poles, more than the tiny statistical error of a 1 % noise image allows."""
     es, se, truth = _fit_readme_command("rbc_extensional_side_view", tmp_path / "out")
     assert abs(math.log(es / truth)) < 3.0 * se, (es, se, truth)

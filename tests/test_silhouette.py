@@ -9,6 +9,8 @@ inside where sqrt(x^2 + w^2) < 1 and |z| < h), supersampled 8 x 8 per pixel into
 coverage image: nothing of capjax's own geometry or synthetic images is used.
 """
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -131,11 +133,14 @@ def _misfit_along(s, r, y, dr, dy, points):
 _misfit_slope = jax.jit(jax.grad(_misfit_along))
 
 
+@pytest.mark.parametrize("blur", [0.0, 0.05])
 @pytest.mark.parametrize("side", ["convex", "just_dimpled", "discocyte"])
-def test_silhouette_misfit_derivative_against_central_differences(side):
+def test_silhouette_misfit_derivative_against_central_differences(side, blur):
     """d misfit / d nodes along a random direction, exact (jax.grad: envelope theorem at the
-    closest points and at the extremes of y) against central differences (h = 1e-6: truncation
-    ~1e-12, round-off ~1e-10 of the misfit), on each side of the pole-to-rim switch."""
+    closest points and at the extremes of y; with an edge blur (in a), the implicit derivative of
+    the closest angle and of the rim's ends, where the blur's offset is taken) against central
+    differences (h = 1e-6: truncation ~1e-12, round-off ~1e-10 of the misfit), on each side of the
+    pole-to-rim switch."""
     t_switch = _switch()
     t = {"convex": t_switch - 0.03, "just_dimpled": t_switch + 0.03, "discocyte": 1.0}[side]
     r, y = _blend(t)
@@ -143,6 +148,7 @@ def test_silhouette_misfit_derivative_against_central_differences(side):
     assert (float(top) > 0) == (side != "convex")
     x_um, y_um = synthetic.synthetic_contour(*_blend(0.6), 240, noise_um=0.02, seed=1)
     obs = observe.meridian_from_contour(observe.contour_from_arrays(x_um, y_um, units="um"), 0.02, axis="minor")
+    obs = dataclasses.replace(obs, edge_blur_um=blur * obs.radius_um)
     rng = np.random.default_rng(7)
     dr, dy = rng.standard_normal(r.size), rng.standard_normal(y.size)
     dr[0] = dr[-1] = 0.0  # r vanishes at the poles

@@ -110,7 +110,7 @@ def solve_with_events(
 
 def simulate(
     model: CapsuleModel,
-    t1: float,
+    t1: float | Float[Array, ""],
     saveat=None,
     *,
     state0: State | None = None,

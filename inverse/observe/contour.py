@@ -30,6 +30,7 @@ class Contour:
     time_s: float | None = None
     frame: int | None = None
     source: str = ""
+    edge_blur_um: float = 0.0  # the image's edge blur s (`edge_blur`): the outline lies inward by kappa s^2 / 2
 
     @property
     def n_points(self) -> int:

@@ -4,11 +4,16 @@ Columns `x, y` in a length unit, or in pixels with a pixel size, optionally with
 and/or `time` column; the unit must be stated (argument, `# units:` comment or column names
 such as `x_um`), never guessed. Lengths and pixel sizes are read by `capjax.units`
 (`length_factor`, `parse_length`: a number, or a string such as "65 nm").
+
+Every outline read from a file goes through the same touching-cells test as an image's
+(`contour.touching_cells`, `refuse_touching`) before anything compiles: a waist that no single
+cell's silhouette or section has is refused, naming the file and frame.
 """
 
 from __future__ import annotations
 
 import io
+import math
 import os
 import re
 
@@ -16,7 +21,8 @@ import numpy as np
 
 from capjax.lengths import length_factor, parse_length
 
-from .contour import Contour, validate_closed_contour
+from ..views import AbstractView, Silhouette
+from .contour import Contour, touching_cells, validate_closed_contour
 
 PIXEL_UNITS = ("px", "pixel", "pixels", "pix")
 
@@ -26,6 +32,10 @@ _HEADER_TIME = re.compile(r"#\s*time[_ ]units?\s*[:=]\s*(\S+)", re.IGNORECASE)
 _COMMENT = re.compile(r"^[ \t]*(#.*?)[ \t\r]*$", re.MULTILINE)  # a comment line
 _ROW = re.compile(r"^[ \t]*([^#\s].*?)[ \t\r]*$", re.MULTILINE)  # a line that is not blank or a comment
 MAX_FILE_BYTES = 2**30
+# the least edge noise (px) the touching-cells test assumes for an outline in pixels (as
+# `images.TOUCHING_EDGE_NOISE_PX`: a mask's staircase is 0.5 px); above it, and for an outline in a
+# length unit, the noise of the points themselves (`outline_noise`)
+TOUCHING_EDGE_NOISE_PX = 0.5
 
 
 def _is_pixels(units: str | None) -> bool:
@@ -144,7 +154,41 @@ def _bad_row(text: str, sep: str | None, ncol: int, skip: int) -> str:
     return "could not read the numbers"
 
 
-def read_contours(path, units: str | None = None, pixel_size=None, delimiter: str | None = None) -> list[Contour]:
+def outline_noise(x, y) -> float:
+    r"""A robust estimate of the white edge noise $\sigma$ of the points of a closed outline (its units).
+
+    Each point's offset from the midpoint of its neighbours, $d_i=p_i-(p_{i-1}+p_{i+1})/2$, along the
+    normal $\perp(p_{i+1}-p_{i-1})$ has the variance $\frac32\sigma^2$ for independent normal noise
+    $\sigma$, plus the smooth curve's $h^2\kappa/2$ (spacing $h$, curvature $\kappa$), which the median
+    removes where it varies slowly: $\hat\sigma=1.4826\,\mathrm{MAD}(d\cdot n)/\sqrt{3/2}$ (MAD's
+    consistency factor for a normal law; Rousseeuw & Croux, *JASA* 88, 1993)."""
+    p = np.stack([np.asarray(x, float), np.asarray(y, float)], axis=1)
+    prev, nxt = np.roll(p, 1, axis=0), np.roll(p, -1, axis=0)
+    t = nxt - prev
+    normal = np.stack([-t[:, 1], t[:, 0]], axis=1) / np.maximum(np.hypot(t[:, 0], t[:, 1]), 1e-300)[:, None]
+    off = np.sum((p - 0.5 * (prev + nxt)) * normal, axis=1)
+    return float(1.4826 * np.median(np.abs(off - np.median(off))) / math.sqrt(1.5))
+
+
+def refuse_touching(contour: Contour, edge_noise_um: float = 0.0, view: AbstractView | None = None) -> Contour:
+    """`contour`, or a ValueError naming its source when it is cells touching (`contour.touching_cells`
+    with the larger of `edge_noise_um` and the points' own noise, `outline_noise`, and, for `view` an
+    `inverse.views` view, that view's test; None: the test that every single cell's view passes)."""
+    silhouette = None if view is None else isinstance(view, Silhouette)
+    noise = max(float(edge_noise_um), outline_noise(contour.x_um, contour.y_um))
+    why = touching_cells(contour.x_um, contour.y_um, noise, silhouette)
+    if why is not None:
+        seen = "" if view is None else f" (seen as a {view.name})"
+        raise ValueError(
+            f"{contour.source}: one closed outline, but {why}{seen}; one cell per outline expected: trace each "
+            "cell on its own"
+        )
+    return contour
+
+
+def read_contours(
+    path, units: str | None = None, pixel_size=None, delimiter: str | None = None, *, view: AbstractView | None = None
+) -> list[Contour]:
     """Read one or several closed contours from a CSV or whitespace-separated text file.
 
     Columns: `x, y` (two unnamed columns are taken as x, y); with more, a header row must
@@ -153,7 +197,9 @@ def read_contours(path, units: str | None = None, pixel_size=None, delimiter: st
     file order. Text after `#` is a comment; `# units: um`, `# pixel_size: 0.1 um` and
     `# time_unit: ms` lines are read. Explicit arguments override the file. The separator is
     a comma, a semicolon or white space. Time is returned in seconds (column unit from the
-    name `time_ms`, the comment, or s). Files of up to `MAX_FILE_BYTES` are read."""
+    name `time_ms`, the comment, or s). Files of up to `MAX_FILE_BYTES` are read. Every outline
+    is refused where it is cells touching (`refuse_touching`, for `view` if given: an
+    `inverse.views` view; edge noise `TOUCHING_EDGE_NOISE_PX` for pixel columns)."""
     text, source = _read_text(path)
     where = f"{source}: "
     file_units = file_pixel = None
@@ -198,6 +244,7 @@ def read_contours(path, units: str | None = None, pixel_size=None, delimiter: st
         scale = _scale_um(unit, pix)
     except ValueError as err:
         raise ValueError(f"{where}{err}") from None
+    noise_um = TOUCHING_EDGE_NOISE_PX * scale if _is_pixels(unit) else 0.0
     tfac = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "min": 60.0}.get(time_unit.lower())
     if tfac is None:
         raise ValueError(f"{where}time_unit: {time_unit!r} not understood (s, ms, us or min)")
@@ -224,13 +271,16 @@ def read_contours(path, units: str | None = None, pixel_size=None, delimiter: st
         frame = int(v) if "frame" in roles else None
         label = source if len(groups) == 1 else f"{source} frame {frame if frame is not None else v:g}"
         x, y = rows[:, roles["x"]] * scale, rows[:, roles["y"]] * scale
-        out.append(contour_from_arrays(x, y, "um", time_s=t, frame=frame, source=label))
+        c = contour_from_arrays(x, y, "um", time_s=t, frame=frame, source=label)
+        out.append(refuse_touching(c, noise_um, view))
     return out
 
 
-def read_contour(path, units: str | None = None, pixel_size=None, delimiter: str | None = None) -> Contour:
+def read_contour(
+    path, units: str | None = None, pixel_size=None, delimiter: str | None = None, *, view: AbstractView | None = None
+) -> Contour:
     """Read a file holding exactly one contour (see `read_contours`)."""
-    cs = read_contours(path, units, pixel_size, delimiter)
+    cs = read_contours(path, units, pixel_size, delimiter, view=view)
     if len(cs) != 1:
         raise ValueError(f"{cs[0].source}: holds {len(cs)} contours (frames); use read_contours")
     return cs[0]

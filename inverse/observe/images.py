@@ -13,6 +13,7 @@ files; `observation_from_image` goes on to the meridian. Pixel (row i, column j)
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import warnings
@@ -22,6 +23,7 @@ import numpy as np
 from capjax.lengths import parse_length
 
 from ..views import AbstractView, Silhouette, view_from_name
+from . import edge_blur as _edge_blur
 from .contour import Contour, signed_area, touching_cells
 from .files import contour_from_arrays
 from .meridian import Observation, meridian_from_contour
@@ -167,7 +169,7 @@ def contour_from_mask(
         img = gaussian_filter(img, smooth, mode="nearest")
     x, y, n_other = _object_contour_px(img, 0.5, "mask")
     _refuse_touching(x, y, view, "mask")
-    return _contour_from_px(x, y, px, n_other, "mask", source)
+    return dataclasses.replace(_contour_from_px(x, y, px, n_other, "mask", source), edge_blur_um=smooth * px)
 
 
 def _cell_is_bright(img: np.ndarray, level: float) -> bool:
@@ -207,6 +209,7 @@ def contour_from_image(
     foreground: str = "auto",
     source: str = "",
     view: AbstractView | None = None,
+    edge_blur: float | int | str = "auto",
 ) -> Contour:
     r"""The sub-pixel outline (µm) of the largest cell in a grey-level image.
 
@@ -221,11 +224,18 @@ def contour_from_image(
     or non-finite. Smaller objects are ignored with a warning, one of half the largest area or
     more is refused (a second cell), and so is one object that is cells touching (a waist:
     `contour.touching_cells`, for `view` (`inverse.views`) if given, else by the test that a cell
-    in any view passes: a silhouette, or a section whose dimples sit at its poles)."""
+    in any view passes: a silhouette, or a section whose dimples sit at its poles).
+
+    `edge_blur`: "auto" (default) measures the blur $s$ of the edge from the image (`edge_blur`: the
+    intensity profile across the outline fitted by a blurred step) and, when `level` is not given,
+    re-traces the outline half-way between the plateaus that fit finds; the contour carries $s$
+    (`Contour.edge_blur_um`) and the misfit's model moves the simulated outline inward by
+    $\kappa s^2/2$ (`inverse.views`). A length (µm, or with a unit) gives $s$; 0 turns the model off."""
     px = parse_length("pixel_size_um", pixel_size_um, "um", per_pixel=True)
     img = _as_image(image, "image")
+    given_level = level is not None
     if level is None:
-        level, _, _, bright = image_level(img, foreground)
+        level, cell, back, bright = image_level(img, foreground)
     else:
         try:
             level = float(level)
@@ -246,8 +256,27 @@ def contour_from_image(
         )
     # the cell must be the high side of the level for the orientation test
     x, y, n_other = _object_contour_px(img if bright else -img, level if bright else -level, "image")
+    blur_um = 0.0
+    if isinstance(edge_blur, str) and edge_blur == "auto":
+        cell, back = image_level(img, foreground)[1:3] if given_level else (cell, back)
+        profile = _edge_blur.edge_blur(img, x, y, cell, back)
+        if not profile.is_step:
+            warnings.warn(
+                f"image: the intensity across the cell's edge is not a blurred step (rms misfit "
+                f"{profile.misfit:.0%} of the contrast; a halo or refractive rim?): its blur is not corrected; "
+                "give edge_blur (the blur in um) if it is known",
+                stacklevel=2,
+            )
+        else:
+            blur_um = profile.width_px * px
+            half = 0.5 * (profile.cell + profile.background)
+            if not given_level and float(img.min()) < half < float(img.max()):
+                # the plateaus the profile fit finds, not the Otsu classes' medians (which a wide blur biases)
+                x, y, n_other = _object_contour_px(img if bright else -img, half if bright else -half, "image")
+    elif not (isinstance(edge_blur, (int, float)) and edge_blur == 0):
+        blur_um = parse_length("edge_blur", edge_blur, "um", example="0.15 um")
     _refuse_touching(x, y, view, "image")
-    return _contour_from_px(x, y, px, n_other, "image", source)
+    return dataclasses.replace(_contour_from_px(x, y, px, n_other, "image", source), edge_blur_um=blur_um)
 
 
 def read_image(path) -> np.ndarray:

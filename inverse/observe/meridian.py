@@ -36,7 +36,8 @@ class Observation:
     deviation of each point's position normal to the curve, in units of a (the edge noise
     of the two averaged halves, sigma_edge / sqrt(2), less for a binned contour: see
     `meridian_from_contour`); `asymmetry_um`: rms difference between the two halves (a check
-    of the axis and of axisymmetry)."""
+    of the axis and of axisymmetry); `edge_blur_um`: the edge blur of the image it was traced in
+    (`edge_blur`; the misfit's model moves the simulated outline by it, `inverse.views`)."""
 
     r: np.ndarray
     y: np.ndarray
@@ -52,6 +53,7 @@ class Observation:
     view: AbstractView = Silhouette()
     source: str = ""
     sigma_given: bool = True  # False: sigma_edge_um is the nominal noise (inverse.noise.nominal_edge_noise_um)
+    edge_blur_um: float = 0.0
 
     @property
     def n_points(self) -> int:
@@ -224,6 +226,7 @@ def meridian_from_contour(
         view=view,
         source=contour.source,
         sigma_given=sig is not None,
+        edge_blur_um=float(contour.edge_blur_um),
     )
 
 

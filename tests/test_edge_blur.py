@@ -1,0 +1,178 @@
+"""The edge-blur model of images (`inverse.observe.edge_blur`, `inverse.views.blur_offset`) against
+closed forms and an explicit construction.
+
+- The theory: the 50 % radius of a Gaussian-blurred disc is exact from the non-central chi-square
+  distribution (|X|^2 / s^2 of a 2-D Gaussian about a point at distance r), and it is R - s^2 / 2R to
+  O(s^4 / R^3): the shift kappa s^2 / 2 the model uses.
+- The measurement: discs rendered here (8 x 8 supersampled coverage, scipy's Gaussian filter),
+  their blur recovered from the image, and the traced outline where the exact theory puts it.
+- The model's offset of the observed points: 0 on a sphere (a uniform inward shift is the
+  observation's scaling), and on a spheroid (section) and a discocyte (silhouette with caps) equal
+  to that of the blurred outline built point by point, re-scaled and re-centred as an observation is.
+"""
+
+import dataclasses
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.ndimage import gaussian_filter
+from scipy.optimize import brentq
+from scipy.stats import ncx2
+
+from capjax.geometry import shapes
+from inverse import observe, views
+from inverse.curve import meridian_coefficients, meridian_curve
+from inverse.observe import edge_blur
+
+CENTRE = (48.3, 47.8)  # off the pixel grid
+
+
+def _disc_image(radius_px, blur_px, size=96, supersample=8, noise=0.0, seed=0):
+    """A dark disc (0.35) on a bright background (0.8): exact coverage of 8 x 8 sub-pixels, blurred."""
+    g = (np.arange(size * supersample) + 0.5) / supersample - 0.5
+    x, y = np.meshgrid(g, g)
+    inside = ((x - CENTRE[0]) ** 2 + (y - CENTRE[1]) ** 2 <= radius_px**2).astype(float)
+    cover = inside.reshape(size, supersample, size, supersample).mean(axis=(1, 3))
+    img = 0.8 - 0.45 * (gaussian_filter(cover, blur_px) if blur_px > 0 else cover)
+    return img + np.random.default_rng(seed).normal(0.0, noise, img.shape)
+
+
+def _half_radius(radius, s):
+    """The exact radius where a disc blurred by a 2-D Gaussian of s per axis is at 50 %."""
+    return brentq(lambda r: ncx2.cdf(radius**2 / s**2, 2, r**2 / s**2) - 0.5, 0.5 * radius, 1.5 * radius)
+
+
+@pytest.mark.parametrize("radius,s", [(20.0, 1.5), (20.0, 3.0), (5.0, 1.0)])
+def test_half_level_of_a_blurred_disc_lies_kappa_s2_over_2_inside(radius, s):
+    """Exact (ncx2) against R - s^2 / 2R: the O(s^4 / R^3) remainder is below 2 % of the shift
+    for s / R <= 0.2 (measured 1.0 % at s / R = 0.2)."""
+    shift = _half_radius(radius, s) - radius
+    assert shift == pytest.approx(-(s**2) / (2 * radius), rel=0.02)
+
+
+@pytest.mark.parametrize("blur_px", [1.0, 1.5, 3.0])
+def test_blur_is_measured_from_the_image_and_the_outline_where_theory_puts_it(blur_px):
+    """The fitted width is the blur of the sampled image, s^2 = blur^2 + 1/12 px^2 (the pixel's
+    box), to 1 %; the traced outline (re-traced half-way between the fitted plateaus) has the exact
+    50 % radius of that blur to 0.01 px (marching squares' linear interpolation on a curved edge)."""
+    img = _disc_image(20.0, blur_px)
+    c = observe.contour_from_image(img, 0.1)
+    s = c.edge_blur_um / 0.1
+    assert s == pytest.approx(np.hypot(blur_px, np.sqrt(1.0 / 12.0)), rel=0.01)
+    radius = np.mean(np.hypot(c.x_um / 0.1 - CENTRE[0], c.y_um / 0.1 - CENTRE[1]))
+    assert radius == pytest.approx(_half_radius(20.0, s), abs=0.01)
+
+
+def test_noise_leaves_the_blur_estimate_within_2_percent():
+    """1 % pixel noise (the examples' camera): the width within 2 % (its standard error ~0.5 %)."""
+    img = _disc_image(20.0, 1.5, noise=0.01, seed=3)
+    profile = edge_blur.edge_blur(img, *_outline_px(img), 0.35, 0.8)
+    assert profile.is_step
+    assert profile.width_px == pytest.approx(np.hypot(1.5, np.sqrt(1.0 / 12.0)), rel=0.02)
+
+
+def _outline_px(img):
+    c = observe.contour_from_image(img, 1.0, edge_blur=0)
+    return c.x_um, c.y_um
+
+
+def test_edge_blur_given_off_or_refused():
+    img = _disc_image(20.0, 1.5)
+    assert observe.contour_from_image(img, 0.1, edge_blur=0).edge_blur_um == 0.0
+    assert observe.contour_from_image(img, 0.1, edge_blur="150 nm").edge_blur_um == pytest.approx(0.15)
+    with pytest.raises(ValueError, match="edge_blur"):
+        observe.contour_from_image(img, 0.1, edge_blur=-1.0)
+    mask = _disc_image(20.0, 0.0) < 0.575
+    assert observe.contour_from_mask(mask, 0.1, smooth_px=2.0).edge_blur_um == pytest.approx(0.2)
+
+
+def test_a_halo_is_not_taken_for_a_blurred_step():
+    """A phase-contrast-like bright ring outside the dark cell: the profile misfit exceeds the
+    limit, a warning says so and the blur is not corrected."""
+    img = _disc_image(20.0, 1.0)
+    yy, xx = np.mgrid[0:96, 0:96]
+    rho = np.hypot(xx - CENTRE[0], yy - CENTRE[1])
+    img = img + 0.4 * np.exp(-(((rho - 22.5) / 1.2) ** 2))
+    with pytest.warns(UserWarning, match="not a blurred step"):
+        c = observe.contour_from_image(img, 0.1, foreground="dark")
+    assert c.edge_blur_um == 0.0
+
+
+@eqx.filter_jit
+def _distance_and_offset(view, b, a, pr, py, s):
+    c = view.closest(b, a, pr, py)
+    return c.distance, views.blur_offset(b, a, c, s, *view.arc(a))
+
+
+def _offset(view, r, y, pr, py, s):
+    b, a = meridian_coefficients(*view.in_frame(jnp.asarray(r), jnp.asarray(y)))
+    d, off = _distance_and_offset(view, b, a, jnp.asarray(pr), jnp.asarray(py), s)
+    return np.asarray(off), np.asarray(d)
+
+
+def test_blur_offset_vanishes_on_a_sphere():
+    """kappa = 1 everywhere: the inward shift s^2/2 is undone by the observation's own scaling."""
+    r, y = shapes.sphere(16)
+    th = np.linspace(0.0, np.pi, 50)
+    for view in (views.Section(), views.Silhouette()):
+        off, _ = _offset(view, r, y, np.sin(th), np.cos(th), 0.05)
+        np.testing.assert_allclose(off, 0.0, atol=1e-12)
+
+
+def _blurred_observation(b, a, lo, hi, s, caps):
+    """The outline of `(b, a)` moved inward by kappa s^2 / 2 point by point (caps flat: not moved),
+    then scaled to unit equivalent radius and centred on its solid's centroid, as
+    `observe.meridian_from_contour` treats an observation. Returns the arc's and the caps' points."""
+    th = np.linspace(float(lo), float(hi), 4001)
+    (r, y), (dr, dy), (ddr, ddy) = (tuple(np.asarray(v) for v in p) for p in meridian_curve(b, a, jnp.asarray(th)))
+    speed = np.hypot(dr, dy)
+    kappa = (dy * ddr - dr * ddy) / speed**3
+    nr, ny = -dy / speed, dr / speed
+    rb, yb = r - 0.5 * s**2 * kappa * nr, y - 0.5 * s**2 * kappa * ny
+    top_r, bot_r = (np.linspace(0.0, r[0], 200), np.linspace(r[-1], 0.0, 200)) if caps else (np.zeros(0),) * 2
+    rr = np.concatenate([top_r, rb, bot_r])
+    yy = np.concatenate([np.full(top_r.size, y[0]), yb, np.full(bot_r.size, y[-1])])
+    vol = -np.pi * np.trapezoid(rr**2, yy)
+    yc = -np.pi * np.trapezoid(rr**2 * yy, yy) / vol
+    mu = (4.0 * np.pi / 3.0 / vol) ** (1.0 / 3.0)
+    arc = (mu * rb[100:-100], mu * (yb[100:-100] - yc))  # away from the ends
+    cap = (mu * top_r[:160], mu * (np.full(160, y[0]) - yc)) if caps else None
+    return arc, cap
+
+
+@pytest.mark.parametrize("shape", ["spheroid_section", "discocyte_silhouette"])
+def test_blur_offset_against_the_blurred_outline_built_point_by_point(shape):
+    """The first-order offset against the explicit construction, s = 0.03 a: their difference is
+    O(s^4 kappa^3), below 2 % of the largest offset (measured 0.03 % on the spheroid, 0.36 % on the
+    discocyte, 0.08 % there at s / 2)."""
+    s = 0.03
+    if shape == "spheroid_section":
+        view = views.Section()
+        th = np.pi * np.arange(33) / 32
+        r, y = 0.8 * np.sin(th), np.cos(th) / 0.64  # volume 4 pi / 3
+    else:
+        view = views.Silhouette()
+        r, y = shapes.evans_fung(32)
+    b, a = meridian_coefficients(*view.in_frame(jnp.asarray(r), jnp.asarray(y)))
+    lo, hi = view.arc(a)
+    arc, cap = _blurred_observation(b, a, lo, hi, s, caps=shape == "discocyte_silhouette")
+    for pr, py in [arc] + ([cap] if cap is not None else []):
+        d, off = (np.asarray(v) for v in _distance_and_offset(view, b, a, jnp.asarray(pr), jnp.asarray(py), s))
+        scale = np.max(np.abs(off))
+        assert scale > 1e-4  # the test sees the offset
+        np.testing.assert_allclose(d, off, atol=0.02 * scale)
+
+
+def test_observation_carries_the_blur_to_the_misfit():
+    img = _disc_image(20.0, 1.5)
+    c = observe.contour_from_image(img, 0.1)
+    obs = observe.meridian_from_contour(c, 0.01, axis=0.0)
+    assert obs.edge_blur_um == c.edge_blur_um > 0
+    from inverse import misfit
+
+    points = misfit.ObservedPoints.of(obs)
+    assert float(points.blur) == pytest.approx(c.edge_blur_um / obs.radius_um)
+    plain = misfit.ObservedPoints.of(dataclasses.replace(obs, edge_blur_um=0.0))
+    assert float(plain.blur) == 0.0
