@@ -100,7 +100,7 @@ def fit_series_holding_bending(
 def _rounds(run, scene, bending_modulus_J, stress, a_obs, ratio, fit_kw):
     """Fit with kappa_b held at the radius a_obs x ratio, refitting from the estimate until the fitted
     radius (`result.radius_um`) moves the ratio by less than `RADIUS_TOL` (at most `MAX_ROUNDS`)."""
-    res, rounds = None, 0
+    res, rounds, refined = None, 0, []
     while rounds < MAX_ROUNDS:
         rounds += 1
         held = scene.with_physical_bending(bending_modulus_J, stress, a_obs * ratio)
@@ -112,7 +112,11 @@ def _rounds(run, scene, bending_modulus_J, stress, a_obs, ratio, fit_kw):
             break
         ratio = new
         fit_kw = {**fit_kw, "starts": [dict(res.values)]}
+        if getattr(res, "n_nodes", scene.n) != scene.n:  # the fit refined N (`inverse.resolution`): stay there
+            refined += [n for n in res.notes if n.startswith("refined from N")]
+            scene = scene.at_resolution(res.n_nodes)
     assert res is not None
+    res.notes[:0] = [n for n in refined if n not in res.notes]
     ca = res.values[scene.names[0]]
     kappa_hat = float(held.bending_per_capillary) * ca
     res.notes.append(
