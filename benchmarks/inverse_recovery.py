@@ -214,7 +214,7 @@ def calibration(spec: dict, px: float, r, y, db: dict) -> dict:
             angle_deg=spec["angle_deg"],
             **{**IMAGE, "pixel_noise": 0.0, "edge_jitter_px": 0.0},
         )
-        n_in = observe.contour_from_image(im.image, px).n_points
+        n_in = observe.contour_from_image(im.image, px, edge_blur=0).n_points
         db["calibration"][key]["meridian_points"] = spec.get("meridian_points", max(observe.MIN_POINTS, n_in // 2))
         _save(db)
     return db["calibration"][key]
@@ -237,7 +237,7 @@ def observe_draw(spec: dict, px: float, r, y, jitter: float, seed: int, n_points
         seed=seed,
         **IMAGE,
     )
-    c = observe.contour_from_image(im.image, px)
+    c = observe.contour_from_image(im.image, px, edge_blur=0)
     d = synthetic.outline_distance_px(c, im.truth_um, px)
     obs = observe.meridian_from_contour(c, EDGE_NOISE_PX * px, axis=spec["angle_deg"], n_points=n_points)
     return obs, {
@@ -305,7 +305,7 @@ def run(cases, pixels, modes, draws: int, db: dict) -> None:
                             angle_deg=spec["angle_deg"],
                             **{**IMAGE, "pixel_noise": 0.0, "edge_jitter_px": 0.0},
                         )
-                        c = observe.contour_from_image(im.image, px)
+                        c = observe.contour_from_image(im.image, px, edge_blur=0)
                         obs = observe.meridian_from_contour(
                             c, EDGE_NOISE_PX * px, axis=spec["angle_deg"], n_points=cal["meridian_points"]
                         )
@@ -529,7 +529,7 @@ def figure(db: dict, rows: list[dict]) -> None:
                 seed=17,
                 **IMAGE,
             )
-            c = observe.contour_from_image(im.image, px)
+            c = observe.contour_from_image(im.image, px, edge_blur=0)
             ext = [-0.5 * px, (im.image.shape[1] - 0.5) * px, -0.5 * px, (im.image.shape[0] - 0.5) * px]
             ax.imshow(im.image, origin="lower", cmap="gray", extent=ext)
             ax.plot(*im.truth_um, "c-", lw=0.8, label="exact outline")

@@ -211,8 +211,8 @@ def report(results: dict, stem: str) -> None:
         "",
         "| case | pixel (um) | PSF (um) | edge blur model | draws (converged) | median bias (se) | median bias (%) "
         "| 95 % coverage | rms error (%) | mean se (%) | se / rms | Cramér–Rao, white (%) | fit s / cell "
-        "| batch wall (s) | load | R² of the sub-pixel position | rms error left (%) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| batch wall (s) | batch s / cell | load | R² of the sub-pixel position | rms error left (%) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
 
     def f(v, spec):
@@ -225,6 +225,7 @@ def report(results: dict, stem: str) -> None:
             f"{f(s['median_bias_se'], '+.2f')} | {f(s['median_bias_pct'], '+.3f')} | {f(s['coverage'], '.0%')} | "
             f"{f(s['rms_pct'], '.3f')} | {f(s['mean_se_pct'], '.3f')} | {f(s['se_over_rms'], '.2f')} | "
             f"{f(s['cramer_rao_pct'], '.3f')} | {f(s['median_fit_s'], '.1f')} | {f(s['batch_wall_s'], '.0f')} | "
+            f"{f(s['batch_wall_s'] / s['draws'] if s['batch_wall_s'] else None, '.1f')} | "
             f"{s['load'][0]}-{s['load'][1]} | {f(s.get('phase_r2'), '.2f')} | {f(s.get('phase_left_pct'), '.3f')} |"
         )
     lines += [
@@ -236,8 +237,10 @@ def report(results: dict, stem: str) -> None:
         "cell's sub-pixel offset (across and along the rows) explain, and the rms error left after it (degrees of "
         "freedom counted): pixel locking of the outline, a per-image error no within-image noise model sees. "
         "Cramér–Rao, white: the Fisher bound at the true edge noise of white pixel noise (first order), without the "
-        "correlation along the contour. 'fit s / cell': the median of the cells' fit times in the batch after the "
-        "compile (the resolution check at the next N included).",
+        "correlation along the contour. 'fit s / cell': the median of the cells' last fit times (the fit on the N and "
+        "with the bending the cell ended on); 'batch s / cell': the batch's wall time over its cells, with the "
+        "compiles, the fits on coarser N, the resolution checks and held bending's rounds (an upper bound of the "
+        "time per cell).",
         "",
     ]
     path = ROOT / "benchmarks" / "reports" / f"{stem}.md"

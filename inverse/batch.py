@@ -126,8 +126,11 @@ def _fit_cell(job: _Job, index: int, obs: Observation, frame: int | None) -> Cel
         check = None
         theta = [res.values[k] for k in job.problem.names]
         if job.check and all(math.isfinite(v) for v in theta):
-            # at the N the fit ended on (it refines where the data need it: `inverse.resolution`)
-            problem = job.problem if res.n_nodes == job.problem.n else job.problem.at_resolution(res.n_nodes)
+            # the problem the fit ended on: its N (it refines where the data need it: `inverse.resolution`)
+            # and a held bending modulus's kappa-hat at the estimate (`job.problem`'s is a placeholder)
+            problem = res.problem
+            if problem is None:
+                problem = job.problem if res.n_nodes == job.problem.n else job.problem.at_resolution(res.n_nodes)
             try:
                 check = _design_check.forward_check(problem, theta)
             except (ValueError, *_CELL_FAILURES) as e:

@@ -432,7 +432,8 @@ def fit(
         "auto",
         "--edge-blur",
         help="the images' edge blur s, which moves a curved outline inward by curvature x s^2 / 2: 'auto' (measured "
-        "from each image's edge profile), a length ('0.15 um': the PSF, with the pixel's 1/12 px^2), or 0 (none)",
+        "from each image's edge profile, and each outline vertex placed where that profile fits the pixels: no pixel "
+        "locking), a length ('0.15 um': the PSF, with the pixel's 1/12 px^2; marching squares' outline), or 0 (none)",
     ),
     max_n: Optional[int] = typer.Option(
         None,

@@ -75,8 +75,7 @@ def design_metrics(scene: AbstractFitProblem, theta, r, y):
 
 # the forward check's solve: tighter than the design's and the fit's own (rtol 1e-5; a plain trajectory, no
 # Newton polish). Not tighter than 1e-6: a stiff check runs on the third-order W-solver, whose steps at
-# rtol 1e-8 are 4.6 times shorter (the README's RBC in flow, N = 32: 20 000 steps to t = 12.6 of its
-# steady state, 36 min, at 1e-8)
+# rtol 1e-8 are 4.6 times shorter
 FORWARD_CHECK = SolveOptions(rtol=1e-6, atol=1e-8, steady_tol=1e-5, max_steps=20000)
 
 

@@ -45,7 +45,7 @@ from .derivative import (
 )
 from .driver import checked_starts, lm_runner, multistart
 from .held import add_physical_bending, fit_holding_bending
-from .noise import CORRELATION_FACTOR_LIMIT, DEFAULT_NOISE, residual_correlation_factor
+from .noise import CORRELATION_FACTOR_LIMIT, DEFAULT_NOISE, normalisation_map, residual_correlation_factor
 from .observe import Observation
 from .problems import AbstractFitProblem
 from .resolution import RESOLVED_SE, finer_rung, measured_bias, under_resolution_warning
@@ -162,6 +162,7 @@ def fit(
     pad_to: int | None = None,
     bending_modulus: float | None = None,
     max_n: int = 96,
+    warm: Steady | None = None,
 ) -> FitResult:
     """Levenberg–Marquardt fit of the steady shape of `scene` to `obs`.
 
@@ -201,7 +202,11 @@ def fit(
       measured on the next N of the ladder (`resolution.measured_bias`); above `resolution.RESOLVED_SE`
       the fit is redone there, from the estimate, up to N = `max_n`; still under-resolved there, it is
       not converged, and its message says why. `max_n` = the scene's N turns the refinement off (the
-      bias is still measured)."""
+      bias is still measured).
+    - `warm`: a steady state of `scene` near the starts (`continuation`): Newton starts from it instead
+      of the trajectory from the rest shape. The refit on a finer N starts from the coarser fit's
+      steady state, resampled and polished there (`resolution.measured_bias`): a trajectory from rest
+      on the finer mesh can fail where the coarse one reached the state (the AC example at N = 48)."""
     if not (isinstance(max_n, int) and max_n >= scene.n):
         raise ValueError(f"max_n: must be an integer >= the scene's N = {scene.n}, got {max_n!r}")
     if bending_modulus is not None:
@@ -223,6 +228,7 @@ def fit(
             restarts=restarts,
             continuation=continuation,
             pad_to=pad_to,
+            warm=warm,
         )
     method = checked_derivative(method)
     names = scene.names
@@ -237,7 +243,11 @@ def fit(
     run = _lm_runner(method, idx, int(max_steps), float(rtol), float(atol), warm_start)
 
     def args_of(fixed_theta):
-        return scene, fixed_theta, data, WarmStart.of(steady_jit(scene, fixed_theta)) if warm_start else None
+        if not warm_start:
+            return scene, fixed_theta, data, None
+        return scene, fixed_theta, data, WarmStart.of(steady_jit(scene, fixed_theta, warm_of))
+
+    warm_of = None if warm is None else WarmStart.of(warm)
 
     best, outcomes = multistart(
         run,
@@ -279,6 +289,7 @@ def fit(
         restarts,
         sigma_given=obs.sigma_given,
         fixed=None if fixed is None else fixed[:2],
+        normalisation=normalisation_map(obs.r, obs.y, obs.weights),
     )
     if fixed is not None:
         unc.score_test["wall_s"] = fixed[2]
@@ -305,7 +316,7 @@ def fit(
     # solve's): where it or the residuals' structure says the model may be too coarse, measure the bias
     suspect = coarse is not None or (structured and ok and unc.covariance is not None)
     if suspect and finer is not None:
-        bias = measured_bias(scene, theta, st_fit, data, best.jac, unc.covariance, m_obs, finer)
+        bias, st_finer = measured_bias(scene, theta, st_fit, data, best.jac, unc.covariance, m_obs, finer)
         worst = math.inf if bias is None else float(np.max(np.abs(bias)))
         moved = "its steady state failed" if bias is None else f"the estimate moves by {worst:.2g} se"
         if worst <= RESOLVED_SE:
@@ -332,6 +343,7 @@ def fit(
                 continuation=continuation,
                 pad_to=pad_to,
                 max_n=max_n,
+                warm=st_finer,
             )
             why = f"at N = {finer} {moved} (> {RESOLVED_SE:g})"
             refined.notes.insert(0, f"refined from N = {scene.n} to {finer}: {why}")
@@ -373,6 +385,8 @@ def fit(
         radius_um=radius_um,
         starts_tried=tried,
         growth_rate=growth,
+        steady=st_fit if ok else None,
+        problem=scene,
     )
     # a fitted bending modulus in J, with E_s and G (`inverse.held`)
     return add_physical_bending(result, viscosity, strain_rate) if ok and viscosity and strain_rate else result

@@ -8,7 +8,8 @@ $\tau$ the forcing's stress scale ($\mu e$; in a field, $\varepsilon_e\varepsilo
 fit's `strain_rate`) and $a$ the cell's equivalent radius. For a silhouette $a$ is the observed
 radius times the view's ratio at the *fitted* shape (`inverse.views`), which the fit does not know
 beforehand: it starts from the ratio of the rest shape and refits, from the estimate, until the
-ratio changes by less than `RADIUS_TOL` (each round starts from the last estimate). A transient
+ratio changes by less than `RADIUS_TOL` (each round starts from the last estimate, and a steady fit
+from its steady state). A transient
 (`inverse.series.fit_series`) is held the same way (`fit_series_holding_bending`: $a$ the frames' mean
 observed radius times the ratio at the last frame's fitted shape).
 
@@ -115,6 +116,10 @@ def _rounds(run, scene, bending_modulus_J, stress, a_obs, ratio, fit_kw):
         if getattr(res, "n_nodes", scene.n) != scene.n:  # the fit refined N (`inverse.resolution`): stay there
             refined += [n for n in res.notes if n.startswith("refined from N")]
             scene = scene.at_resolution(res.n_nodes)
+        if getattr(res, "steady", None) is not None:
+            # Newton from the last estimate's steady state: no trajectory from rest (which can fail on a
+            # refined mesh where the coarse one reached the state: the AC example at N = 48)
+            fit_kw["warm"] = res.steady
     assert res is not None
     res.notes[:0] = [n for n in refined if n not in res.notes]
     ca = res.values[scene.names[0]]

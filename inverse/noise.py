@@ -47,6 +47,41 @@ def residual_correlation_factor(rho: np.ndarray, max_lag: int = 25) -> float:
     return math.sqrt(tot)
 
 
+def normalisation_map(r, y, weights) -> tuple[np.ndarray, np.ndarray]:
+    r"""How the observation's own scaling and centring carry the edge noise into every point.
+
+    An observation is divided by its equivalent radius $a=(3V/4\pi)^{1/3}$ and centred on its volume
+    centroid $y_c$, both taken from the same noisy outline (`observe.meridian_from_contour`). A
+    normal displacement $\epsilon_j$ of the point $j$ (arc $ds_j$, units of $a$) changes
+    $\ln a$ by $\tfrac13\delta V/V=\tfrac12 r_j\,ds_j\,\epsilon_j$ and $y_c$ by
+    $\tfrac32 r_j y_j\,ds_j\,\epsilon_j$ ($V=4\pi/3$), which move every point $i$ normally by
+    $-(\mathbf x_i\cdot\mathbf n_i)\,\delta\ln a-n_{y,i}\,\delta y_c$. So the noise of the
+    residuals $\rho_i=\sqrt{w_i}\,d_i/\sigma$ is $(I-UV^T)$ times the independent noise the
+    covariance $(J^TJ)^{-1}$ assumes, with
+    $$U=\bigl[\sqrt{w_i}\,\mathbf x_i\cdot\mathbf n_i,\ \sqrt{w_i}\,n_{y,i}\bigr],\qquad
+    V=\bigl[\tfrac12 r_j\,ds_j,\ \tfrac32 r_jy_j\,ds_j\bigr]/\sqrt{w_j}$$
+    and the covariance of the estimate is $GG^T$ with $G=(J^TJ)^{-1}J^T(I-UV^T)$. On an elongated
+    cell this is not small: the scaling's pattern $\mathbf x\cdot\mathbf n$ is the deformation's
+    (the extensional RBC at 0.34 µm/px, 20 noise draws at one position: the outline's scatter along
+    the deformation mode is 1.40 +- 0.22 times what independent noise with the correlation factor
+    predicts; with the map, 1.19 times).
+
+    `r`, `y`: the observed points (units of $a$, north to south pole), `weights` their arc-length
+    weights (mean 1). Returns (U, V), each (M, 2)."""
+    r, y, w = (np.asarray(v, dtype=float) for v in (r, y, weights))
+    seg = np.hypot(np.diff(r), np.diff(y))
+    ds = np.zeros(r.size)
+    ds[:-1] += 0.5 * seg
+    ds[1:] += 0.5 * seg
+    tr, ty = np.gradient(r), np.gradient(y)
+    norm = np.maximum(np.hypot(tr, ty), 1e-300)
+    nr, ny = -ty / norm, tr / norm  # outward, the meridian running from the north to the south pole
+    root = np.sqrt(np.maximum(w, 1e-300))
+    u = np.column_stack([root * (r * nr + y * ny), root * ny])
+    v = np.column_stack([0.5 * r * ds, 1.5 * r * y * ds]) / root[:, None]
+    return u, v
+
+
 def gauss_newton_step_in_se(jac: np.ndarray, rho: np.ndarray) -> float:
     r"""How far the Gauss–Newton step $dp=-(J^TJ)^{-1}J^T\rho$ goes, in standard errors (0 at a minimum):
     $\max_i|dp_i|/se_i$, over the directions the data determine. With $J=U\Sigma V^T$ the step along
@@ -316,5 +351,6 @@ __all__ = [
     "edge_noise_from_residuals",
     "gauss_newton_step_in_se",
     "nominal_edge_noise_um",
+    "normalisation_map",
     "residual_correlation_factor",
 ]

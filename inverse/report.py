@@ -46,6 +46,7 @@ CSV_COLUMNS = (
     "success",
     "lm_steps",
     "wall_s",
+    "cell_wall_s",
     "warnings",
     "status",
     "message",
@@ -103,7 +104,11 @@ def batch_record(file: str, obs, cell) -> dict:
         return {**where, "observation": observation_record(obs, cell.frame), "table_row": row}
     rec = cell_record(obs, res, cell.check, cell.frame)
     row = csv_row(obs, res, cell.check, cell.frame, status=status, warnings=cell.warnings)
-    return {**where, **{k: v for k, v in rec.items() if k != "warnings"}, "table_row": row}
+    # `wall_s` is the last fit's own; the cell's, with its refits (finer N, held bending's rounds) and its
+    # forward check, is `cell_wall_s`
+    row["cell_wall_s"] = cell.wall_s
+    rec = {k: v for k, v in rec.items() if k != "warnings"}
+    return {**where, **rec, "cell_wall_s": cell.wall_s, "table_row": row}
 
 
 def refused_record(file: str, frame, reason: str) -> dict:

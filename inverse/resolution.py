@@ -65,7 +65,8 @@ def measured_bias(scene, theta, steady, data, jac, covariance, m: int, n_fine: i
     errors, if the model were on `n_fine` intervals: `scene` at its estimate `theta` with its steady
     state `steady`, the observed points `data` (`misfit.ObservedPoints`, padded; the first `m` are
     real), the Jacobian `jac` (m x k) of the residuals in the free log-parameters and their
-    `covariance`. Returns (bias in se, k values, or None where the finer steady state failed)."""
+    `covariance`. Returns (the bias in se, k values, and the finer model's steady state at `theta`: the
+    warm start of a refit there), or (None, None) where the finer steady state failed."""
     import jax.numpy as jnp
 
     from capjax.capsule import resample_state
@@ -78,12 +79,12 @@ def measured_bias(scene, theta, steady, data, jac, covariance, m: int, n_fine: i
     warm = WarmStart(state=resample_state(steady.state, n_fine), valid=jnp.asarray(True))
     st = steady_jit(fine, jnp.asarray(theta), warm)
     if not bool(st.ok):
-        return None
+        return None, None
     rho = np.asarray(misfit.observation_residuals(steady.r, steady.y, data))[:m]
     rho_fine = np.asarray(misfit.observation_residuals(st.r, st.y, data))[:m]
     jac = np.asarray(jac)
     step = np.linalg.lstsq(jac, rho - rho_fine, rcond=None)[0]
-    return step / np.sqrt(np.diag(np.asarray(covariance)))
+    return step / np.sqrt(np.diag(np.asarray(covariance))), st
 
 
 __all__ = [

@@ -7,13 +7,18 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from typing import TYPE_CHECKING, Any
 
 import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+if TYPE_CHECKING:
+    from .problems import AbstractFitProblem
+    from .steady import Steady
 
-def clean_json(o):
+
+def clean_json(o: Any) -> Any:
     """`o` with non-finite floats as None and numpy scalars and arrays as Python numbers and lists."""
     if isinstance(o, float) and not math.isfinite(o):
         return None
@@ -63,6 +68,11 @@ class FitResult:
     not_determined: dict[str, str] = dataclasses.field(default_factory=dict)  # free parameter -> reason
     score_test: dict = dataclasses.field(default_factory=dict)  # of the fixed parameters (`noise.ScoreTest`)
     notes: list[str] = dataclasses.field(default_factory=list)  # what the fit did about the noise, what it determines
+    # not written out: the estimate's steady state (`inverse.steady.Steady`: the warm start of a refit) and
+    # the problem fitted (`inverse.problems.AbstractFitProblem`, at the N the fit ended on, with a held
+    # bending modulus's beta: what a forward check of the estimate must simulate)
+    steady: "Steady | None" = dataclasses.field(default=None, repr=False, compare=False)
+    problem: "AbstractFitProblem | None" = dataclasses.field(default=None, repr=False, compare=False)
 
     @classmethod
     def from_best(cls, best, unc, *, sigma_um: float, ok: bool, shape: dict, **fields) -> "FitResult":
@@ -94,7 +104,9 @@ class FitResult:
             }
             for k, v in self.values.items()
         }
-        d = dataclasses.asdict(self)
+        d = dataclasses.asdict(dataclasses.replace(self, steady=None, problem=None))
+        d.pop("steady")
+        d.pop("problem")
         d["parameters"] = params
         for k in ("values", "rel_stderr"):
             d.pop(k)

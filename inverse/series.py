@@ -51,7 +51,7 @@ from .derivative import FAILED_RESIDUAL
 from .driver import checked_starts, lm_runner, multistart
 from .fit import small_deformation_start
 from .held import BENDING_NAME, add_physical_bending, fit_series_holding_bending
-from .noise import DEFAULT_NOISE
+from .noise import DEFAULT_NOISE, normalisation_map
 from .observe import Observation
 from .problems import AbstractFitProblem
 from .result import FitResult, fitted_shape
@@ -131,6 +131,20 @@ def transient_states(
     ok = (traj.result == diffrax.RESULTS.successful) & ~jnp.any(traj.event_mask)
     ok = ok & jnp.all(jnp.isfinite(r)) & jnp.all(jnp.isfinite(y))
     return r, y, ok
+
+
+def _frames_normalisation(observations) -> tuple[np.ndarray, np.ndarray]:
+    """`noise.normalisation_map` of each frame (each is scaled and centred by its own outline), as the
+    blocks of one map of the frames' residuals in order."""
+    maps = [normalisation_map(o.r, o.y, o.weights) for o in observations]
+    rows, k = sum(u.shape[0] for u, _ in maps), 2 * len(maps)
+    big_u, big_v = np.zeros((rows, k)), np.zeros((rows, k))
+    at = 0
+    for i, (u, v) in enumerate(maps):
+        big_u[at : at + u.shape[0], 2 * i : 2 * i + 2] = u
+        big_v[at : at + u.shape[0], 2 * i : 2 * i + 2] = v
+        at += u.shape[0]
+    return big_u, big_v
 
 
 def series_residuals(scene: AbstractFitProblem, frames: Frames, theta, **solver):
@@ -247,6 +261,7 @@ def fit_series(
         restarts,
         what="transient up to the last frame",
         sigma_given=sigma_given,
+        normalisation=_frames_normalisation(obs),
     )
     for w in unc.warnings:
         warnings.warn(w, stacklevel=2)

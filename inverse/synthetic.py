@@ -314,17 +314,21 @@ def calibrate_jitter(
     with a 0.1 µm blur only about 40 % of it survives), so the jitter is scaled to the target:
     in the linear regime the realised variance is e0^2 + p^2 + k^2 j^2 (e0 the deterministic
     extraction error, p the pixel-noise part, j the jitter), and k is measured at j = 1 over
-    `draws` images (other seeds than the study's). `kw`: the other arguments of `synthetic_image`."""
+    `draws` images (other seeds than the study's). `kw`: the other arguments of `synthetic_image`.
+
+    The outline is marching squares' (`contour_from_image(edge_blur=0)`): a jittered edge is ragged
+    on the pixel scale, below the optics' resolution, which the edge model of a smooth blurred edge
+    (`observe.edge_locator`) does not describe; extract the study's outlines the same way."""
     from .observe import contour_from_image
 
     def rms(j, s):
         im = synthetic_image(r_nodes, y_nodes, radius_um, pixel_size_um, edge_jitter_px=j, seed=s, **kw)
-        c = contour_from_image(im.image, pixel_size_um)
+        c = contour_from_image(im.image, pixel_size_um, edge_blur=0)
         return float(np.mean(outline_distance_px(c, im.truth_um, pixel_size_um) ** 2))
 
     kw0 = {**kw, "pixel_noise": 0.0}
     im0 = synthetic_image(r_nodes, y_nodes, radius_um, pixel_size_um, edge_jitter_px=0.0, seed=seed, **kw0)
-    c0 = contour_from_image(im0.image, pixel_size_um)
+    c0 = contour_from_image(im0.image, pixel_size_um, edge_blur=0)
     e0 = float(np.sqrt(np.mean(outline_distance_px(c0, im0.truth_um, pixel_size_um) ** 2)))
     base = np.mean([rms(0.0, seed + k) for k in range(draws)])
     one = np.mean([rms(1.0, seed + k) for k in range(draws)])

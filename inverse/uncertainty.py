@@ -95,6 +95,7 @@ class Uncertainty:
         *,
         sigma_given: bool = True,
         fixed=None,
+        normalisation=None,
     ) -> "Uncertainty":
         """Covariance, standard errors, correlation, convergence checks and warnings at the LM
         estimate `best` (a `driver.StartOutcome`: its residuals `rho`, Jacobian `jac`, `chi2`, `ok`
@@ -107,7 +108,10 @@ class Uncertainty:
           `NoiseModel`: where needed).
         - `fixed`: `(values, jac)` of the parameters held fixed, `values` a dict name -> value
           and `jac` (M x q) the residuals' derivative in their logs at the estimate: they are
-          score-tested (`ScoreTest`). None: no test."""
+          score-tested (`ScoreTest`). None: no test.
+        - `normalisation`: `(U, V)` of `noise.normalisation_map` (the observation's scaling and
+          centring, taken from its own noisy points): the covariance is $GG^T$,
+          $G=(J^TJ)^{-1}J^T(I-UV^T)$. None: $(J^TJ)^{-1}$."""
         noise = NoiseModel(scale_by_residuals, correlated_noise)
         chi2, rho, jac, ok, result = best.chi2, best.rho, best.jac, best.ok, best.result
         m, k = int(rho.size), len(free)
@@ -141,6 +145,17 @@ class Uncertainty:
             except np.linalg.LinAlgError:
                 cov = np.linalg.pinv(jtj)
                 warn.append("J^T J is singular: the parameters are not identifiable from this data")
+            if normalisation is not None:
+                u, v = normalisation
+                g = cov @ jac.T
+                g = g - (g @ u) @ v.T
+                inflation = math.sqrt(float(np.max(np.diag(g @ g.T) / np.maximum(np.diag(cov), 1e-300))))
+                cov = g @ g.T
+                info.update(normalisation_factor=inflation)
+                notes.append(
+                    f"the observation's scaling and centring come from its own noisy outline: the standard errors "
+                    f"include them (x {inflation:.4f} at most; `noise.normalisation_map`)"
+                )
             fcorr = residual_correlation_factor(np.asarray(rho))
             inflate = noise.inflates(fcorr)
             var_scale = (red if scale else 1.0) * (fcorr**2 if inflate else 1.0)

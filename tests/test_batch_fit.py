@@ -170,7 +170,7 @@ def _invoke(*args):
 
 def _table(path: Path) -> list[dict]:
     with open(path) as fh:
-        return [{k: v for k, v in row.items() if k != "wall_s"} for row in csv.DictReader(fh)]
+        return [{k: v for k, v in row.items() if k not in ("wall_s", "cell_wall_s")} for row in csv.DictReader(fh)]
 
 
 def test_cli_folder_with_bad_cells_reports_each_and_exits_3_then_resumes(tmp_path, contours, cells, batch_run):

@@ -176,3 +176,76 @@ def test_observation_carries_the_blur_to_the_misfit():
     assert float(points.blur) == pytest.approx(c.edge_blur_um / obs.radius_um)
     plain = misfit.ObservedPoints.of(dataclasses.replace(obs, edge_blur_um=0.0))
     assert float(plain.blur) == 0.0
+
+
+def _camera_disc(radius_px, blur_px, centre, size=64, supersample=16):
+    """A dark disc on a bright background as a camera records it: the optical image (the disc on a
+    16 x 16 sub-pixel grid, blurred there) averaged over each pixel."""
+    g = (np.arange(size * supersample) + 0.5) / supersample - 0.5
+    x, y = np.meshgrid(g, g)
+    inside = ((x - centre[0]) ** 2 + (y - centre[1]) ** 2 <= radius_px**2).astype(float)
+    optical = gaussian_filter(inside, blur_px * supersample)
+    return 0.8 - 0.45 * optical.reshape(size, supersample, size, supersample).mean(axis=(1, 3))
+
+
+@pytest.mark.parametrize("blur_px", [0.4, 0.6])
+def test_the_edge_model_removes_pixel_locking(blur_px):
+    """A disc of 12 px under a PSF narrower than a pixel, at 4 sub-pixel positions: marching squares
+    between two pixels is off by a pattern that follows the pixel grid (rms 0.027-0.029 px at 0.4 px,
+    0.016-0.018 px at 0.6 px, measured); the vertices moved to the edge model's fit (`edge_locator`) are
+    within 0.005 px rms of a circle (measured 0.0014-0.0027; 0.006 with an 8 x 8 sub-pixel rendering,
+    whose staircase it then sees), at most 0.3 of marching squares' error, with the exact 50 % radius
+    of the blur (ncx2) to 0.003 px (measured 0.0001-0.0008)."""
+    rng = np.random.default_rng(1)
+    for _ in range(4):
+        centre = tuple(31.5 + rng.uniform(-0.5, 0.5, 2))
+        img = _camera_disc(12.0, blur_px, centre)
+        devs = []
+        for blur in ("auto", 0):
+            c = observe.contour_from_image(img, 1.0, edge_blur=blur)
+            r = np.hypot(c.x_um - centre[0], c.y_um - centre[1])
+            devs.append(np.sqrt(np.mean((r - r.mean()) ** 2)))
+            if blur == "auto":
+                s = c.edge_blur_um
+                assert s == pytest.approx(np.hypot(blur_px, np.sqrt(1.0 / 12.0)), rel=0.01)
+                assert r.mean() == pytest.approx(_half_radius(12.0, s), abs=0.003)
+        assert devs[0] < 0.005 and devs[0] < 0.3 * devs[1], devs
+
+
+@pytest.mark.parametrize("radius_px", [3.0, 4.0, 6.0])
+def test_the_edge_model_on_a_sharply_curved_edge(radius_px):
+    """A red cell's rim or pole at 0.34 um/px has a radius of curvature of 3-4 px: on discs that small
+    (0.6 px PSF) the edge model's outline has the exact 50 % radius (ncx2) to 0.002 px (measured
+    0.0001-0.001). Its local circle is fitted exactly (`edge_locator._frames`); a quadratic in the
+    arc coordinate overestimated the curvature and put the outline 0.005-0.02 px outside (0.24 px
+    inside at 3 px)."""
+    img = _camera_disc(radius_px, 0.6, (31.3, 31.6))
+    c = observe.contour_from_image(img, 1.0)
+    r = np.hypot(c.x_um - 31.3, c.y_um - 31.6)
+    assert r.mean() == pytest.approx(_half_radius(radius_px, c.edge_blur_um), abs=0.002)
+
+
+def test_outline_frames_point_outward_with_the_circle_curvature():
+    """`edge_locator`'s normals and curvatures on a sampled circle of radius 10, either orientation."""
+    from inverse.observe.edge_locator import _frames
+
+    t = np.linspace(0.0, 2.0 * np.pi, 200, endpoint=False)
+    for turn in (1.0, -1.0):
+        x, y = 20.0 + 10.0 * np.cos(turn * t), 30.0 + 10.0 * np.sin(turn * t)
+        nx, ny, kappa = _frames(x, y, 2.5)
+        np.testing.assert_allclose(nx * (x - 20.0) / 10.0 + ny * (y - 30.0) / 10.0, 1.0, atol=1e-9)
+        np.testing.assert_allclose(kappa, 0.1, rtol=1e-9)  # the local circle is exact on a circle
+
+
+def test_an_edge_the_model_cannot_place_keeps_marching_squares_outline(monkeypatch):
+    """Where the moved outline would cross itself (`refine_outline` returns None: a ragged edge), the
+    traced outline and its blur are kept, with a warning."""
+    import inverse.observe.images as images
+
+    img = _disc_image(20.0, 1.5)
+    plain = observe.contour_from_image(img, 0.1, level=0.575)  # a given level: marching squares only
+    monkeypatch.setattr(images, "refine_outline", lambda *a: None)
+    with pytest.warns(UserWarning, match="crosses itself"):
+        c = observe.contour_from_image(img, 0.1)
+    assert c.n_points == plain.n_points
+    assert c.edge_blur_um == pytest.approx(0.1 * np.hypot(1.5, np.sqrt(1.0 / 12.0)), rel=0.01)

@@ -81,3 +81,11 @@ def test_fit_with_held_bending_does_not_depend_on_the_assumed_modulus():
     assert abs(es[0] / es[1] - 1.0) < 2e-4
     assert abs(es[0] / 20.0 - 1.0) < 3 * se
     assert any("bending modulus held at 2e-19 J" in n for n in fits[0].notes)
+    # what a forward check of the estimate simulates (`inverse.batch`): the held kappa-hat = beta Ca_f,
+    # not the scene's placeholder 1.0 (a forward check with it ran 14 min and reached D 0.027 of 0.47)
+    ca = fits[0].values["Ca_f"]
+    held = fits[0].problem
+    assert held is not None and fits[0].steady is not None
+    beta = KAPPA_J / (MU * RATE * (fits[0].radius_um * 1e-6) ** 3)
+    rigidity = float(held.model(jnp.asarray([ca, 1.0])).bending.rigidity)
+    assert rigidity == pytest.approx(beta * ca, rel=1e-3)  # the radius of the last round: RADIUS_TOL

@@ -136,15 +136,19 @@ def test_rasteriser_round_trip_without_noise():
 
 
 def test_pixel_noise_edge_estimate_matches_the_measured_edge_noise():
-    # first-order propagation of white pixel noise through marching squares (0.1 um/px, 1 px PSF)
+    # first-order propagation of white pixel noise through marching squares (0.1 um/px, 1 px PSF); the
+    # edge model's outline (the default, `edge_locator`) fits all the pixels across the edge, not two:
+    # measured 0.52 of marching squares' noise
     r, y, _ = _ellipse_nodes()
-    d2, pred = [], []
+    d2, d2_model, pred = [], [], []
     for seed in range(3):
         im = S.synthetic_image(r, y, 4.0, 0.1, edge_jitter_px=0.0, pixel_noise=0.05, seed=seed)
-        c = O.contour_from_image(im.image, 0.1)
-        d2.append(np.mean(S.outline_distance_px(c, im.truth_um, 0.1) ** 2))
+        for blur, d in ((0, d2), ("auto", d2_model)):
+            c = O.contour_from_image(im.image, 0.1, edge_blur=blur)
+            d.append(np.mean(S.outline_distance_px(c, im.truth_um, 0.1) ** 2))
         pred.append(im.pixel_noise_edge_px)
     assert abs(math.sqrt(np.mean(d2)) / np.mean(pred) - 1) < 0.2
+    assert math.sqrt(np.mean(d2_model)) < 0.7 * np.mean(pred)
 
 
 def test_jitter_calibration_gives_the_requested_edge_noise():
@@ -154,7 +158,7 @@ def test_jitter_calibration_gives_the_requested_edge_noise():
     rms = []
     for seed in range(4):
         im = S.synthetic_image(r, y, 4.0, 0.34, edge_jitter_px=j, blur_um=0.1, pixel_noise=0.02, seed=100 + seed)
-        c = O.contour_from_image(im.image, 0.34)
+        c = O.contour_from_image(im.image, 0.34, edge_blur=0)  # as calibrated: marching squares
         rms.append(np.mean(S.outline_distance_px(c, im.truth_um, 0.34) ** 2))
     assert abs(math.sqrt(np.mean(rms)) - 0.5) < 0.1
 

@@ -341,3 +341,46 @@ def test_a_C_the_data_do_not_determine_is_kept_but_not_reported():
     row = report.csv_row(obs, res)
     assert row["C"] == "" and row["C_rel_stderr"] == "" and row["Ca_f"] == 0.02
     assert row["not_determined"].startswith("C: the standard error of log C")
+
+
+def test_normalisation_map_against_rescaling_noisy_meridians():
+    """`noise.normalisation_map` against Monte Carlo: white normal noise on a prolate meridian (unit
+    volume, 65 points), each draw re-scaled to its own unit volume and re-centred on its own volume
+    centroid (trapezoid rule, as `meridian_from_contour` does): the covariance of the points' normal
+    deviations is sigma^2 W^-1/2 (I - U V^T)(I - U V^T)^T W^-1/2 along the scaling's own pattern, a
+    pole-to-pole gradient and a smooth mode, within 3 sampling errors (4000 draws: 2.2 % each).
+    Measured: 0.50, 0.42 and 1.00 of the independent noise's variance, where the plain (J^T J)^-1
+    assumes 1; the map itself must matter (more than 3 sampling errors from 1) along the scaling's
+    pattern."""
+    from inverse.noise import normalisation_map
+
+    t = np.linspace(0.0, np.pi, 65)
+    r, y = 0.8 * np.sin(t), 1.5625 * np.cos(t)  # 0.8^2 x 1.5625 = 1: unit volume
+    seg = np.hypot(np.diff(r), np.diff(y))
+    w = np.zeros(r.size)
+    w[:-1] += 0.5 * seg
+    w[1:] += 0.5 * seg
+    w *= r.size / w.sum()
+    u, v = normalisation_map(r, y, w)
+    tr, ty = np.gradient(r), np.gradient(y)
+    nn = np.hypot(tr, ty)
+    nr, ny = -ty / nn, tr / nn
+    rng = np.random.default_rng(0)
+    sigma, draws = 1e-3, 4000
+    dev = np.empty((draws, r.size))
+    for k in range(draws):
+        eps = sigma * rng.standard_normal(r.size) / np.sqrt(w)
+        rr, yy = r + eps * nr, y + eps * ny
+        vol = -np.pi * np.trapezoid(rr**2, yy)
+        yc = -np.pi * np.trapezoid(rr**2 * yy, yy) / vol
+        a = (3.0 * vol / (4.0 * np.pi)) ** (1.0 / 3.0)
+        rr, yy = rr / a, (yy - yc) / a
+        dev[k] = np.sqrt(w) * ((rr - r) * nr + (yy - y) * ny) / sigma  # residual units: white would be I
+    b = np.eye(r.size) - u @ v.T
+    for m in (u[:, 0], np.sqrt(w) * np.cos(t), np.sqrt(w) * np.cos(2 * t)):
+        m = m / np.linalg.norm(m)
+        predicted = float(m @ b @ b.T @ m)
+        observed = float(np.var(dev @ m))
+        assert observed == pytest.approx(predicted, rel=3 * np.sqrt(2 / draws)), (observed, predicted)
+    m = u[:, 0] / np.linalg.norm(u[:, 0])
+    assert abs(float(np.var(dev @ m)) - 1.0) > 3 * np.sqrt(2 / draws)

@@ -79,7 +79,7 @@ def test_measured_bias_predicts_how_far_the_estimate_moves_on_the_finer_model():
     m = int(np.asarray(obs.r).size)
     jac = np.asarray(jax_jacobian_log_ca(coarse, theta, data))[:m]
     cov = np.linalg.inv(jac.T @ jac)
-    bias = measured_bias(coarse, theta, st12, data, jac, cov, m, 16)
+    bias, _ = measured_bias(coarse, theta, st12, data, jac, cov, m, 16)
     move = np.log(res[16].values["Ca_f"] / res[12].values["Ca_f"]) / np.sqrt(cov[0, 0])
     assert abs(move) > 3 * RESOLVED_SE  # the test sees a bias
     assert float(bias[0]) == pytest.approx(move, rel=0.15)

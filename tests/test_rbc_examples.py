@@ -4,9 +4,8 @@ Default: each image loads as one cell's outline at its stated pixel size, of the
 gives: the equivalent radius of the silhouette's solid of revolution, computed here from the truth's
 meridian nodes (stored in the JSON) by a trapezoid rule independent of `inverse`. No fit, no compile.
 
-Slow: the README's command fits the AC-field example; E_s must lie within 3 standard errors of the
-truth. The extensional example's fit is biased by the point-spread function beyond 3 of its very
-small standard errors (an expected failure, with the measured numbers)."""
+Slow: the README's commands fit the AC-field and the extensional examples; E_s must lie within 3
+standard errors of the truth."""
 
 from __future__ import annotations
 
@@ -86,18 +85,25 @@ def _fit_readme_command(name: str, out: Path) -> tuple[float, float, float]:
 def test_readme_command_fits_the_ac_field_example(tmp_path):
     """`capjax fit examples/images/rbc_ac_C10_physical.toml examples/images/rbc_ac_side_view.png --pixel-size 0.1
     --axis minor --out ...` (the README's line): E_s within 3 standard errors of the truth (simulated
-    at N = 48, rendered independently; the fit runs at the scene's N = 32, with the command's defaults:
-    noise from the residuals, the correlated-residual factor). Measured: 4.978 uN/m +/- 0.19 % against
-    5.0 (-2.2 se); 27 min wall on 2 cores at load 6-8, of which the fit 75 s."""
+    at N = 48, rendered independently; the fit starts at the scene's N = 32 and refines to 48, where its
+    discretisation would move it by 1.6 se, with the command's defaults: noise from the residuals, the
+    correlated-residual factor). Measured: 4.990 uN/m +/- 0.067 % against 5.0 (-2.9 se); 6.5 min wall on
+    2 cores at load 3.5, of which the N = 48 fit 18 s. Before the refit on the finer N started from the
+    coarse fit's steady state it failed there ("no steady state": the trajectory from rest at N = 48).
+    The margin is thin for a reason: over 30 draws the AC case is biased by -0.24 % (median -4 se,
+    benchmarks/reports/rbc_fit_study.md; the blur offset does not describe the silhouette's corners)."""
     es, se, truth = _fit_readme_command("rbc_ac_side_view", tmp_path / "out")
     assert abs(math.log(es / truth)) < 3.0 * se, (es, se, truth)
 
 
 @pytest.mark.slow
 def test_readme_command_fits_the_extensional_example(tmp_path):
-    """The extensional example's README command: E_s 7.997 uN/m +/- 0.043 % against 8.0 (-0.9 se).
+    """The extensional example's README command: E_s 7.9998 uN/m +/- 0.037 % against 8.0 (-0.05 se).
     Without the edge-blur model (`inverse.views`) it was 8.021 (+0.26 % = +6 se) at N = 32 and 48
     alike: the 50 % edge of the 0.15 um PSF image lies kappa s^2 / 2 inside the true one, 23 nm at
-    the cell's sharp poles, more than the tiny statistical error of a 1 % noise image allows."""
+    the cell's sharp poles, more than the tiny statistical error of a 1 % noise image allows; with it
+    and marching squares' outline, 7.997 (-0.9 se). 1.0 min wall at load 3 (warm cache), of which the
+    forward check 11 s (222 steps to its steady state, D 0.4765 against the observed 0.4757); it took
+    14 min and ran out of steps while it simulated the scene's placeholder bending (1000 x the held one)."""
     es, se, truth = _fit_readme_command("rbc_extensional_side_view", tmp_path / "out")
     assert abs(math.log(es / truth)) < 3.0 * se, (es, se, truth)

@@ -3,7 +3,9 @@ r"""Images and masks of one cell -> its sub-pixel outline as a `Contour` (marchi
 `contour_from_mask` outlines a binary mask at the 0.5 level; `contour_from_image` a grey-level
 image at the level half-way between the cell and background intensities (`image_level`: Otsu's
 classes, their medians). The iso-line is found by marching squares with linear interpolation
-between pixel centres (`skimage.measure.find_contours`); the largest closed object is kept
+between pixel centres (`skimage.measure.find_contours`), and with the edge blur measured (the
+default) each vertex is then moved to where the blurred-step model of the edge fits the pixels about
+it best (`edge_locator`: no pixel locking); the largest closed object is kept
 (smaller ones are ignored with a warning, one of at least half its area is refused as a second
 cell), objects cut by the image border are refused, and so is one object that is cells touching
 (a waist, `contour.touching_cells`). `read_image` loads `.npy`, `.npz` or image
@@ -25,6 +27,7 @@ from capjax.lengths import parse_length
 from ..views import AbstractView, Silhouette, view_from_name
 from . import edge_blur as _edge_blur
 from .contour import Contour, signed_area, touching_cells
+from .edge_locator import refine_outline
 from .files import contour_from_arrays
 from .meridian import Observation, meridian_from_contour
 
@@ -230,7 +233,10 @@ def contour_from_image(
     intensity profile across the outline fitted by a blurred step) and, when `level` is not given,
     re-traces the outline half-way between the plateaus that fit finds; the contour carries $s$
     (`Contour.edge_blur_um`) and the misfit's model moves the simulated outline inward by
-    $\kappa s^2/2$ (`inverse.views`). A length (µm, or with a unit) gives $s$; 0 turns the model off."""
+    $\kappa s^2/2$ (`inverse.views`). Each vertex is then moved along its normal to the edge that model
+    fits to the pixels about it (`edge_locator.refine_outline`; marching squares' linear interpolation is
+    off by a pattern that follows the pixel grid), and $s$ is measured again from the moved outline.
+    A length (µm, or with a unit) gives $s$ (the outline stays marching squares'); 0 turns the model off."""
     px = parse_length("pixel_size_um", pixel_size_um, "um", per_pixel=True)
     img = _as_image(image, "image")
     given_level = level is not None
@@ -268,11 +274,26 @@ def contour_from_image(
                 stacklevel=2,
             )
         else:
-            blur_um = profile.width_px * px
             half = 0.5 * (profile.cell + profile.background)
             if not given_level and float(img.min()) < half < float(img.max()):
                 # the plateaus the profile fit finds, not the Otsu classes' medians (which a wide blur biases)
                 x, y, n_other = _object_contour_px(img if bright else -img, half if bright else -half, "image")
+                # each vertex where the edge model puts it (no pixel locking); then the blur again, from
+                # the moved outline, and the vertices once more with it
+                traced = x, y, profile
+                for _ in range(2):
+                    moved = refine_outline(img, x, y, profile)
+                    if moved is None:
+                        warnings.warn(
+                            "image: the edge model's outline crosses itself (an edge rough on the pixel scale?): "
+                            "marching squares' outline is kept, with its pixel locking",
+                            stacklevel=2,
+                        )
+                        x, y, profile = traced
+                        break
+                    x, y = moved
+                    profile = _edge_blur.edge_blur(img, x, y, profile.cell, profile.background)
+            blur_um = profile.width_px * px
     elif not (isinstance(edge_blur, (int, float)) and edge_blur == 0):
         blur_um = parse_length("edge_blur", edge_blur, "um", example="0.15 um")
     _refuse_touching(x, y, view, "image")
