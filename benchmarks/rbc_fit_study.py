@@ -8,10 +8,10 @@ with the command's defaults, over many draws of the camera's noise.
 `examples/make_rbc_examples.py` from the scenes a user fits with; the fit runs at the scene's N = 32).
 
 **Images.** Rendered by `examples/make_rbc_examples.py`'s `render_side_view`, independent of the
-fit's code: the silhouette of the body of revolution, 8 x 8 sub-pixel coverage, a Gaussian PSF, 1 %
-white pixel noise, 8-bit. Each draw has its own noise and its own sub-pixel offset of the cell. The
-cameras: 0.1 um/px with a 0.15 um PSF (a 100x oil objective) and 0.34 um/px with a 0.2 um PSF (a 40x
-air objective).
+fit's code: the silhouette of the body of revolution, 8 x 8 sub-pixel coverage (128 x 128 about the
+edge), a Gaussian PSF, 1 % white pixel noise, 8-bit. Each draw has its own noise and its own sub-pixel
+offset of the cell. The cameras: 0.1 um/px with a 0.15 um PSF (a 100x oil objective) and 0.34 um/px
+with a 0.2 um PSF (a 40x air objective).
 
 **Fits.** One `capjax fit SCENE DRAWS/*.png --pixel-size P [--axis minor] --no-check` per case and
 camera (the batch: one compile for all draws); nothing else is set (noise from the residuals, the
@@ -117,6 +117,8 @@ def summarise(fit: dict, facts: dict) -> dict:
         f = c.get("residual_correlation_factor") or 1.0
         applied = bool(noise.get("correlated_noise_applied"))
         white_se = e["rel_stderr"] / (f if applied else 1.0)
+        halves = noise.get("rel_stderr_halves") or {}
+        capillary = next(v for k, v in c["parameters"].items() if k.startswith("Ca"))
         rows.append(
             dict(
                 file=Path(c["file"]).name,
@@ -129,6 +131,8 @@ def summarise(fit: dict, facts: dict) -> dict:
                 cramer_rao=white_se * facts["true_edge_noise_um"] / sigma_hat if sigma_hat else None,
                 scale=scale,
                 factor=f,
+                se_capillary=capillary["rel_stderr"],
+                se_halves=next((v for k, v in halves.items() if k.startswith("Ca")), None),
             )
         )
     ok = [r for r in rows if r["status"] == "converged"]
@@ -136,6 +140,9 @@ def summarise(fit: dict, facts: dict) -> dict:
     se = np.array([r["se"] for r in ok])
     cr = np.array([r["cramer_rao"] for r in ok if r["cramer_rao"] is not None])
     z = err / se
+    sec = np.array([r["se_capillary"] for r in ok])
+    seh = np.array([r["se_halves"] for r in ok if r.get("se_halves")])
+    zh = err / seh if seh.size == err.size and seh.size else None
     # how much of the draws' scatter the cell's sub-pixel position explains (pixel locking): ln E_s error
     # against two harmonics of the offset across the rows and along them
     phase_r2, phase_left = None, None
@@ -159,6 +166,11 @@ def summarise(fit: dict, facts: dict) -> dict:
         rms_pct=float(100 * np.sqrt(np.mean(err**2))) if ok else None,
         mean_se_pct=float(100 * np.mean(se)) if ok else None,
         se_over_rms=float(np.mean(se) / np.sqrt(np.mean(err**2))) if ok else None,
+        coverage_capillary_se=float(np.mean(np.abs(err / sec) <= 1.96)) if ok else None,
+        se_capillary_over_rms=float(np.mean(sec) / np.sqrt(np.mean(err**2))) if ok else None,
+        coverage_halves=float(np.mean(np.abs(zh) <= 1.96)) if zh is not None else None,
+        median_bias_halves_se=float(np.median(zh)) if zh is not None else None,
+        se_halves_over_rms=float(np.mean(seh) / np.sqrt(np.mean(err**2))) if zh is not None else None,
         cramer_rao_pct=float(100 * np.mean(cr)) if cr.size else None,
         median_fit_s=float(np.median([r["wall_s"] for r in ok if r["wall_s"] is not None])) if ok else None,
         rows=rows,

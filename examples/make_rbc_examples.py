@@ -1,7 +1,7 @@
 r"""Write the side-view image examples of a red blood cell (issue 15): a camera's view of the paper's
 RBC in its AC field and in extensional flow, each with its truth in a JSON file beside it.
 
-    python examples/make_rbc_examples.py [--out examples/images] [--only rbc_ac,rbc_extensional]
+    python examples/make_rbc_examples.py [--out examples/images] [--only rbc_ac,rbc_extensional] [--rerender]
 
 The images, their JSON files and the AC example's scene (`rbc_ac_C10_physical.toml`, its bending
 modulus held in J) are in examples/images/; the extensional example's scene is
@@ -21,7 +21,10 @@ The image is rendered here, independently of the fit's code (`inverse.synthetic`
    axial position xi the set |eta| <= R(xi), R(xi) the largest radius at which the meridian crosses xi
    (a biconcave cell's dimples are hidden behind its rim).
 3. **Area coverage.** Each pixel's covered fraction is the mean of 8 x 8 sub-pixel samples of that
-   set (the axis at `angle_deg` in the image, the centre off the pixel grid).
+   set (the axis at `angle_deg` in the image, the centre off the pixel grid), and of 128 x 128 for the
+   pixels about the edge (`edge_supersample`): 8 x 8 samples put an edge that runs along the pixel
+   grid, such as the flat caps over a discocyte's dimples seen edge-on, only to the nearest 1/8 px,
+   which split the AC case's estimates into two modes (benchmarks/reports/rbc_fit_study_8x8.md).
 4. **Optics and camera.** A Gaussian point-spread function of standard deviation `psf_um`, a dark
    cell (`cell`) on a bright background (`background`), white Gaussian pixel noise of `noise`, and
    8-bit quantisation; written as an 8-bit grey PNG.
@@ -44,7 +47,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 # the image model of both examples (0.1 um pixels, a 0.15 um PSF: a 100x oil objective's blur)
-CAMERA = dict(pixel_size_um=0.1, psf_um=0.15, background=0.8, cell=0.35, noise=0.01, supersample=8)
+CAMERA = dict(
+    pixel_size_um=0.1, psf_um=0.15, background=0.8, cell=0.35, noise=0.01, supersample=8, edge_supersample=128
+)
 
 SCENES = {
     "rbc_ac": dict(
@@ -123,6 +128,7 @@ def render_side_view(
     cell: float,
     noise: float,
     supersample: int = 8,
+    edge_supersample: int = 0,
     angle_deg: float = 0.0,
     offset_px=(0.0, 0.0),
     margin_um: float = 2.0,
@@ -130,7 +136,7 @@ def render_side_view(
 ) -> np.ndarray:
     """The 8-bit side view (see the module docstring) of the cell whose meridian (units of a) is
     given at the nodes, a = `radius_um`; returns the uint8 image."""
-    from scipy.ndimage import gaussian_filter
+    from scipy.ndimage import binary_dilation, gaussian_filter
 
     r, y = trig_meridian(r_nodes, y_nodes)
     xi, big = silhouette_halfwidth(r, y)
@@ -140,16 +146,25 @@ def render_side_view(
     c = ((n - 1) / 2 + offset_px[0], (n - 1) / 2 + offset_px[1])  # centre (column, row)
     th = math.radians(angle_deg)
     ea, ep = np.array([math.cos(th), math.sin(th)]), np.array([-math.sin(th), math.cos(th)])
+
+    def coverage(jj, ii, k):
+        """The mean over k x k sub-pixel samples of the silhouette's indicator, for pixels (jj, ii)."""
+        sub = (np.arange(k) + 0.5) / k - 0.5
+        cover = np.zeros(jj.shape)
+        for a in sub:
+            for b in sub:
+                dx, dy = (jj + a - c[0]) * px / radius_um, (ii + b - c[1]) * px / radius_um
+                s, t = dx * ea[0] + dy * ea[1], dx * ep[0] + dy * ep[1]  # along, across the axis
+                cover += (s >= xi[0]) & (s <= xi[-1]) & (np.abs(t) <= np.interp(s, xi, big))
+        return cover / k**2
+
     jj, ii = np.meshgrid(np.arange(n, dtype=float), np.arange(n, dtype=float))
-    sub = (np.arange(supersample) + 0.5) / supersample - 0.5
-    cover = np.zeros((n, n))
-    for a in sub:
-        for b in sub:
-            dx, dy = (jj + a - c[0]) * px / radius_um, (ii + b - c[1]) * px / radius_um
-            s, t = dx * ea[0] + dy * ea[1], dx * ep[0] + dy * ep[1]  # along, across the axis
-            inside = (s >= xi[0]) & (s <= xi[-1]) & (np.abs(t) <= np.interp(s, xi, big))
-            cover += inside
-    cover /= supersample**2
+    cover = coverage(jj, ii, supersample)
+    if edge_supersample > supersample:
+        # the pixels the edge crosses (and their neighbours) again, finer: k x k samples place a straight
+        # edge along the pixel grid (a discocyte's flat top seen edge-on) only to 1/k px
+        edge = binary_dilation((cover > 0) & (cover < 1))
+        cover[edge] = coverage(jj[edge], ii[edge], edge_supersample)
     blurred = gaussian_filter(cover, psf_um / px, mode="nearest")
     img = background + (cell - background) * blurred
     img = img + noise * np.random.default_rng(seed).standard_normal(img.shape)
@@ -256,9 +271,14 @@ def scene_truth(spec: dict) -> dict:
     }
 
 
-def make(name: str, outdir: Path) -> Path:
+def make(name: str, outdir: Path, rerender: bool = False) -> Path:
     spec = SCENES[name]
-    truth = scene_truth(spec)
+    if rerender:  # the truth already written beside the image: render it again, without simulating
+        meta = json.loads((outdir / spec["image"]).with_suffix(".json").read_text())
+        nodes = meta["meridian_nodes"]
+        truth = {"r": np.asarray(nodes["r"]), "y": np.asarray(nodes["y"]), "facts": meta["truth"]}
+    else:
+        truth = scene_truth(spec)
     img = render_side_view(
         truth["r"],
         truth["y"],
@@ -298,10 +318,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default=str(ROOT / "examples" / "images"))
     ap.add_argument("--only", default=",".join(SCENES))
+    ap.add_argument("--rerender", action="store_true", help="render the truths in the JSON files again (no simulation)")
     a = ap.parse_args()
     for name in a.only.split(","):
         t0 = time.perf_counter()
-        p = make(name, Path(a.out))
+        p = make(name, Path(a.out), a.rerender)
         print(f"wrote {p} and {p.with_suffix('.json')} ({time.perf_counter() - t0:.0f} s)", flush=True)
 
 

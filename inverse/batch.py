@@ -115,7 +115,7 @@ def _fit_cell(job: _Job, index: int, obs: Observation, frame: int | None) -> Cel
     """Fit one cell; whatever belongs to the cell (refusal, numerical failure) becomes its status."""
     where = {"index": index, "source": obs.source, "frame": frame, "time_s": obs.time_s}
     t0 = time.perf_counter()
-    with warnings.catch_warnings(record=True) as caught:
+    with warnings.catch_warnings(record=True) as during_fit:
         warnings.simplefilter("always")
         try:
             res = _fit.fit(obs, job.problem, pad_to=job.pad_to, **job.fit_options)
@@ -123,6 +123,11 @@ def _fit_cell(job: _Job, index: int, obs: Observation, frame: int | None) -> Cel
             return CellResult(**where, status=CellStatus.refused, message=_one_line(e), wall_s=time.perf_counter() - t0)
         except _CELL_FAILURES as e:
             return CellResult(**where, status=CellStatus.failed, message=_one_line(e), wall_s=time.perf_counter() - t0)
+    # the fit's own warnings are its result's: those of the fits it superseded (a coarser N, held
+    # bending's earlier rounds at another radius) describe models it no longer reports
+    caught = [w for w in during_fit if not issubclass(w.category, UserWarning)]
+    with warnings.catch_warnings(record=True) as during_check:
+        warnings.simplefilter("always")
         check = None
         theta = [res.values[k] for k in job.problem.names]
         if job.check and all(math.isfinite(v) for v in theta):
@@ -148,7 +153,7 @@ def _fit_cell(job: _Job, index: int, obs: Observation, frame: int | None) -> Cel
         message=res.message,
         result=res,
         check=check,
-        warnings=_unique([*res.warnings, *(str(w.message) for w in caught)]),
+        warnings=_unique([*res.warnings, *(str(w.message) for w in [*caught, *during_check])]),
         wall_s=time.perf_counter() - t0,
     )
 

@@ -163,6 +163,7 @@ def fit(
     bending_modulus: float | None = None,
     max_n: int = 96,
     warm: Steady | None = None,
+    check_resolution: bool = True,
 ) -> FitResult:
     """Levenberg–Marquardt fit of the steady shape of `scene` to `obs`.
 
@@ -206,7 +207,9 @@ def fit(
     - `warm`: a steady state of `scene` near the starts (`continuation`): Newton starts from it instead
       of the trajectory from the rest shape. The refit on a finer N starts from the coarser fit's
       steady state, resampled and polished there (`resolution.measured_bias`): a trajectory from rest
-      on the finer mesh can fail where the coarse one reached the state (the AC example at N = 48)."""
+      on the finer mesh can fail where the coarse one reached the state (the AC example at N = 48).
+    - `check_resolution`: False skips the resolution check above (held bending's later rounds, whose
+      model differs from the checked one's by a few per cent of kappa-hat: `inverse.held`)."""
     if not (isinstance(max_n, int) and max_n >= scene.n):
         raise ValueError(f"max_n: must be an integer >= the scene's N = {scene.n}, got {max_n!r}")
     if bending_modulus is not None:
@@ -228,7 +231,9 @@ def fit(
             restarts=restarts,
             continuation=continuation,
             pad_to=pad_to,
+            max_n=max_n,
             warm=warm,
+            check_resolution=check_resolution,
         )
     method = checked_derivative(method)
     names = scene.names
@@ -279,6 +284,7 @@ def fit(
         obs.sigma_given and chi2_r > STRUCTURED_CHI2
     )
     fixed = _fixed_columns(scene, names, free, theta, data, st_fit, m_obs) if ok and structured else None
+    norm = normalisation_map(obs.r, obs.y, obs.weights)
     unc = Uncertainty.at_estimate(
         best,
         free,
@@ -289,7 +295,9 @@ def fit(
         restarts,
         sigma_given=obs.sigma_given,
         fixed=None if fixed is None else fixed[:2],
-        normalisation=normalisation_map(obs.r, obs.y, obs.weights),
+        normalisation=norm,
+        radius_map=obs.sigma * norm[1][:, 0],
+        halves=None if obs.halves is None else np.sqrt(obs.weights) * obs.halves / obs.sigma,
     )
     if fixed is not None:
         unc.score_test["wall_s"] = fixed[2]
@@ -308,13 +316,13 @@ def fit(
     sigma_fit_um = obs.sigma_edge_um if obs.sigma_given else unc.noise.get("sigma_edge_from_residuals_um", math.nan)
     coarse = (
         under_resolution_warning(st_fit.r, st_fit.y, scene.n, sigma_fit_um / obs.radius_um, m_obs)
-        if ok and math.isfinite(sigma_fit_um) and unc.covariance is not None
+        if check_resolution and ok and math.isfinite(sigma_fit_um) and unc.covariance is not None
         else None
     )
     finer = finer_rung(scene.n)
     # the bound is loose, and the tail does not see every discretisation error (the quadrature's, the
     # solve's): where it or the residuals' structure says the model may be too coarse, measure the bias
-    suspect = coarse is not None or (structured and ok and unc.covariance is not None)
+    suspect = check_resolution and (coarse is not None or (structured and ok and unc.covariance is not None))
     if suspect and finer is not None:
         bias, st_finer = measured_bias(scene, theta, st_fit, data, best.jac, unc.covariance, m_obs, finer)
         worst = math.inf if bias is None else float(np.max(np.abs(bias)))

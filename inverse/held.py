@@ -50,6 +50,10 @@ _UNCERTAINTY_PROXY = Uncertainty(
 BENDING_NAME = "bending_modulus"  # the fitted beta = kappa_b / (tau a^3)
 RADIUS_TOL = 1e-4  # relative change of the cell's radius between rounds (kappa-hat moves 3x that)
 MAX_ROUNDS = 4
+# a round whose radius moved less than this since a round that checked the fit's resolution is not
+# checked again: its kappa-hat differs by a few per cent, which does not change the mesh a shape needs
+# (the AC example: 3 rounds, each check at N = 64 a steady state and a Jacobian there)
+RECHECK_RADIUS = 0.05
 
 
 def fit_holding_bending(fit, obs, scene, bending_modulus_J: float, viscosity, strain_rate, **fit_kw):
@@ -101,13 +105,16 @@ def fit_series_holding_bending(
 def _rounds(run, scene, bending_modulus_J, stress, a_obs, ratio, fit_kw):
     """Fit with kappa_b held at the radius a_obs x ratio, refitting from the estimate until the fitted
     radius (`result.radius_um`) moves the ratio by less than `RADIUS_TOL` (at most `MAX_ROUNDS`)."""
-    res, rounds, refined = None, 0, []
+    res, rounds, refined, checked = None, 0, [], None
     while rounds < MAX_ROUNDS:
         rounds += 1
         held = scene.with_physical_bending(bending_modulus_J, stress, a_obs * ratio)
         res = run(held, fit_kw)
         if not res.success:
             break
+        note = next((n for n in res.notes if n.startswith("resolution checked at N")), None)
+        if note is not None:  # this round's model was checked (the ratio it was built with)
+            checked = (note, ratio)
         new = res.radius_um / a_obs
         if abs(new / ratio - 1.0) < RADIUS_TOL:
             break
@@ -116,11 +123,16 @@ def _rounds(run, scene, bending_modulus_J, stress, a_obs, ratio, fit_kw):
         if getattr(res, "n_nodes", scene.n) != scene.n:  # the fit refined N (`inverse.resolution`): stay there
             refined += [n for n in res.notes if n.startswith("refined from N")]
             scene = scene.at_resolution(res.n_nodes)
+        fit_kw.pop("check_resolution", None)
+        if checked is not None and abs(ratio / checked[1] - 1.0) < RECHECK_RADIUS:
+            fit_kw["check_resolution"] = False
         if getattr(res, "steady", None) is not None:
             # Newton from the last estimate's steady state: no trajectory from rest (which can fail on a
             # refined mesh where the coarse one reached the state: the AC example at N = 48)
             fit_kw["warm"] = res.steady
     assert res is not None
+    if checked is not None and checked[0] not in res.notes:
+        refined.append(f"{checked[0]} (in an earlier round: this one's radius differs by < {RECHECK_RADIUS:.0%})")
     res.notes[:0] = [n for n in refined if n not in res.notes]
     ca = res.values[scene.names[0]]
     kappa_hat = float(held.bending_per_capillary) * ca
@@ -181,15 +193,19 @@ def with_free_bending(problem: AbstractFitProblem) -> AbstractFreeBending:
 def physical_bending(result, stress_Pa: float | None) -> dict | None:
     r"""The fitted bending modulus in J of a fit of a `with_free_bending` problem, as an entry of
     `FitResult.physical`: $\kappa_b=\beta\,\tau a^3$ ($a$ the result's radius), its relative standard
-    error that of $\beta$, marked where the data do not determine it; None when $\beta$ was not fitted,
-    without a stress scale or where the fit failed."""
+    error that of $\ln\beta+3\ln a$ (`noise["log_radius"]`: $a$ is measured from the same outline,
+    `Uncertainty.physical`), marked where the data do not determine it; None when $\beta$ was not
+    fitted, without a stress scale or where the fit failed."""
     if BENDING_NAME not in result.free or stress_Pa is None or not math.isfinite(result.values[BENDING_NAME]):
         return None
     beta = result.values[BENDING_NAME]
+    log_a = result.noise.get("log_radius") or {}
+    var = result.rel_stderr.get(BENDING_NAME, math.nan) ** 2 + 9.0 * log_a.get("variance", 0.0)
+    var += 6.0 * (log_a.get("covariance") or {}).get(BENDING_NAME, 0.0)
     out = {
         "value": float(beta * stress_Pa * (result.radius_um * 1e-6) ** 3),
         "units": "J",
-        "rel_stderr": float(result.rel_stderr.get(BENDING_NAME, math.nan)),
+        "rel_stderr": float(math.sqrt(max(var, 0.0))) if math.isfinite(var) else math.nan,
         "kappa_b_hat": float(beta * result.values[result.names[0]]),  # kappa_b / (a^2 E_s) at the estimate
     }
     if BENDING_NAME in result.not_determined:
@@ -215,6 +231,7 @@ def free_bending_physical(result, viscosity: float | None, strain_rate: float | 
         covariance=cov[np.ix_(keep, keep)],
         rel_stderr={k: result.rel_stderr[k] for k in free},
         not_determined=dict(result.not_determined),
+        noise=dict(result.noise),
     )
     out = Uncertainty.physical(proxy, result.values, result.names, result.radius_um, viscosity, strain_rate)
     q = physical_bending(result, float(viscosity) * float(strain_rate))

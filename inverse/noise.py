@@ -82,6 +82,49 @@ def normalisation_map(r, y, weights) -> tuple[np.ndarray, np.ndarray]:
     return u, v
 
 
+def halves_autocovariance(e: np.ndarray, max_lag: int = 25) -> np.ndarray:
+    r"""Autocovariance $\hat c_k=\frac1{n-k}\sum_i e_ie_{i+k}$ of the halves' noise sample $e$ along the
+    meridian (`Observation.halves` in residual units), for $k=0..K-1$ with $K$ the first lag where it is
+    not positive (at most `max_lag`), as in `residual_correlation_factor`. The points within $K$ of
+    either pole are left out: there the two halves are traced in the same pixels and meet, so their
+    difference misses the noise they share."""
+    e = np.asarray(e, dtype=float)
+
+    def acov(x):
+        c = [float(x @ x) / x.size]
+        for k in range(1, min(max_lag, x.size - 2) + 1):
+            ck = float(x[:-k] @ x[k:]) / (x.size - k)
+            if ck <= 0.0:
+                break
+            c.append(ck)
+        return np.array(c)
+
+    c = acov(e[1:-1])
+    inner = e[c.size : e.size - c.size]
+    return acov(inner) if inner.size > 3 * c.size else c
+
+
+def halves_covariance(g: np.ndarray, e: np.ndarray, max_lag: int = 25) -> np.ndarray:
+    r"""Covariance $G\hat\Sigma G^T$ of a linear estimate $G\epsilon$ ($G$: k x M, in residual units)
+    with $\hat\Sigma_{ij}=\hat c_{|i-j|}$ the stationary covariance of the halves' noise sample $e$
+    (`halves_autocovariance`).
+
+    The averaged meridian is the mean of the contour's two halves and `Observation.halves` half their
+    difference; for halves with independent noise of the same law the two have the same covariance,
+    so $e$ measures the noise of the data without a model: no misfit, no absorption of the residuals
+    by the fitted parameters (which biases the residuals' own correlation low along the smooth modes a
+    modulus is read from), and the covariance of the pixel-locking error of the edges as well as
+    the pixel noise. What it does not see: noise the two halves share (the same image rows at the
+    poles, a tilted axis) and a real asymmetry of the cell (which it counts as noise)."""
+    g = np.asarray(g, dtype=float)
+    c = halves_autocovariance(e, max_lag)
+    cov = c[0] * (g @ g.T)
+    for k in range(1, c.size):
+        x = g[:, :-k] @ g[:, k:].T
+        cov += c[k] * (x + x.T)
+    return cov
+
+
 def gauss_newton_step_in_se(jac: np.ndarray, rho: np.ndarray) -> float:
     r"""How far the Gauss–Newton step $dp=-(J^TJ)^{-1}J^T\rho$ goes, in standard errors (0 at a minimum):
     $\max_i|dp_i|/se_i$, over the directions the data determine. With $J=U\Sigma V^T$ the step along
@@ -350,6 +393,8 @@ __all__ = [
     "ScoreTest",
     "edge_noise_from_residuals",
     "gauss_newton_step_in_se",
+    "halves_autocovariance",
+    "halves_covariance",
     "nominal_edge_noise_um",
     "normalisation_map",
     "residual_correlation_factor",

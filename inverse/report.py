@@ -32,6 +32,8 @@ CSV_COLUMNS = (
     "E_s_rel_stderr",
     "G_uN_per_m",
     "G_rel_stderr",
+    "bending_modulus_J",
+    "bending_modulus_rel_stderr",
     "chi2",
     "reduced_chi2",
     "rms_distance_um",
@@ -160,6 +162,9 @@ def csv_row(obs, result, check=None, frame=None, *, status: str | None = None, w
         "E_s_rel_stderr": phys("E_s", "rel_stderr"),
         "G_uN_per_m": phys("G", "value"),
         "G_rel_stderr": phys("G", "rel_stderr"),
+        # a fitted bending modulus (`inverse.held.physical_bending`; empty where it was held or not fitted)
+        "bending_modulus_J": phys("bending_modulus", "value"),
+        "bending_modulus_rel_stderr": phys("bending_modulus", "rel_stderr"),
         "chi2": result.chi2,
         "reduced_chi2": result.reduced_chi2,
         "rms_distance_um": result.rms_distance_um,

@@ -262,6 +262,8 @@ def fit_series(
         what="transient up to the last frame",
         sigma_given=sigma_given,
         normalisation=_frames_normalisation(obs),
+        # a below is the frames' mean radius: each frame's log radius map, over the frames' number
+        radius_map=np.concatenate([o.sigma * normalisation_map(o.r, o.y, o.weights)[1][:, 0] for o in obs]) / len(obs),
     )
     for w in unc.warnings:
         warnings.warn(w, stacklevel=2)

@@ -31,6 +31,7 @@ from .noise import (
     ScoreTest,
     edge_noise_from_residuals,
     gauss_newton_step_in_se,
+    halves_covariance,
     residual_correlation_factor,
 )
 from .result import result_message
@@ -96,8 +97,10 @@ class Uncertainty:
         sigma_given: bool = True,
         fixed=None,
         normalisation=None,
+        halves=None,
+        radius_map=None,
     ) -> "Uncertainty":
-        """Covariance, standard errors, correlation, convergence checks and warnings at the LM
+        r"""Covariance, standard errors, correlation, convergence checks and warnings at the LM
         estimate `best` (a `driver.StartOutcome`: its residuals `rho`, Jacobian `jac`, `chi2`, `ok`
         the forward solve succeeded, `result` LM's result code; `what`: the name of the forward
         solve in the warnings).
@@ -111,7 +114,14 @@ class Uncertainty:
           score-tested (`ScoreTest`). None: no test.
         - `normalisation`: `(U, V)` of `noise.normalisation_map` (the observation's scaling and
           centring, taken from its own noisy points): the covariance is $GG^T$,
-          $G=(J^TJ)^{-1}J^T(I-UV^T)$. None: $(J^TJ)^{-1}$."""
+          $G=(J^TJ)^{-1}J^T(I-UV^T)$. None: $(J^TJ)^{-1}$.
+        - `radius_map`: (M,) the change of the log of the observation's equivalent radius per unit of
+          each residual's independent noise ($\sigma V_{:,0}$ of `noise.normalisation_map`): the radius
+          that turns a capillary number into a modulus comes from the same noisy outline, so its variance
+          and its covariance with the fitted parameters (`noise["log_radius"]`) enter the physical
+          standard errors (`physical`). None: the radius counts as exact.
+        - `halves`: (M,) the halves' noise sample in residual units (`Observation.halves`): the
+          standard errors it implies are reported beside (`noise["rel_stderr_halves"]`)."""
         noise = NoiseModel(scale_by_residuals, correlated_noise)
         chi2, rho, jac, ok, result = best.chi2, best.rho, best.jac, best.ok, best.result
         m, k = int(rho.size), len(free)
@@ -145,9 +155,9 @@ class Uncertainty:
             except np.linalg.LinAlgError:
                 cov = np.linalg.pinv(jtj)
                 warn.append("J^T J is singular: the parameters are not identifiable from this data")
+            g = cov @ jac.T
             if normalisation is not None:
                 u, v = normalisation
-                g = cov @ jac.T
                 g = g - (g @ u) @ v.T
                 inflation = math.sqrt(float(np.max(np.diag(g @ g.T) / np.maximum(np.diag(cov), 1e-300))))
                 cov = g @ g.T
@@ -156,10 +166,23 @@ class Uncertainty:
                     f"the observation's scaling and centring come from its own noisy outline: the standard errors "
                     f"include them (x {inflation:.4f} at most; `noise.normalisation_map`)"
                 )
+            if halves is not None:
+                sd_h = np.sqrt(np.maximum(np.diag(halves_covariance(g, halves)), 0.0))
+                info.update(rel_stderr_halves={name: float(sd_h[i]) for i, name in enumerate(free)})
             fcorr = residual_correlation_factor(np.asarray(rho))
             inflate = noise.inflates(fcorr)
             var_scale = (red if scale else 1.0) * (fcorr**2 if inflate else 1.0)
             cov = cov * var_scale
+            if radius_map is not None:
+                # noise e (independent, residual units) moves the residuals by (I - U V^T) e, so the
+                # estimate by -G e, and log a by q.e
+                q = np.asarray(radius_map, float)
+                info.update(
+                    log_radius={
+                        "variance": float(q @ q) * var_scale,
+                        "covariance": {name: -float(g[i] @ q) * var_scale for i, name in enumerate(free)},
+                    }
+                )
             info.update(correlated_noise_applied=inflate, covariance_scale=var_scale)
             if fixed is not None:
                 values, jac_fixed = fixed
@@ -254,24 +277,39 @@ class Uncertainty:
 
     def physical(self, values, names, radius_um, viscosity, strain_rate) -> dict:
         r"""$E_s=\mu s a/Ca$ and $G$ with standard errors; $s$ is the strain rate $e$ (flow) or, for a
-        field scene, $\varepsilon_e\varepsilon_0E_0^2/\mu$ (then $\mu s=\varepsilon_e\varepsilon_0E_0^2$)."""
+        field scene, $\varepsilon_e\varepsilon_0E_0^2/\mu$ (then $\mu s=\varepsilon_e\varepsilon_0E_0^2$).
+        The radius $a$ is measured from the same outline: its variance and its covariance with the
+        fitted parameters (`noise["log_radius"]`, where `at_estimate` had a radius_map) enter
+        $\mathrm{Var}\ln E_s=\mathrm{Var}\ln Ca+\mathrm{Var}\ln a-2\,\mathrm{Cov}(\ln Ca,\ln a)$.
+        (The view's radius ratio, which moves with the fitted shape, is taken as exact.)"""
         out = {}
         if viscosity is None or strain_rate is None:
             return out
         a = radius_um * 1e-6
         ca, c = values[names[0]], values["C"]
         es = viscosity * strain_rate * a / ca  # N/m
-        se_ca = self.rel_stderr.get(names[0], 0.0) or 0.0
-        out["E_s"] = {"value": es * 1e6, "units": "uN/m", "rel_stderr": se_ca}
+        # the joint covariance of the free log-parameters and log a (`at_estimate`'s radius_map)
+        k = len(self.free)
+        cov = np.zeros((k + 1, k + 1))
+        if self.covariance is not None and self.covariance.size:
+            cov[:k, :k] = self.covariance
+        elif names[0] in self.free:
+            cov[self.free.index(names[0]), self.free.index(names[0])] = self.rel_stderr.get(names[0], 0.0) ** 2
+        log_a = self.noise.get("log_radius") or {}
+        cov[k, k] = log_a.get("variance", 0.0)
+        for i, name in enumerate(self.free):
+            cov[i, k] = cov[k, i] = (log_a.get("covariance") or {}).get(name, 0.0)
+
+        def rel_se(grad: dict) -> float:
+            gv = np.array([grad.get(n, 0.0) for n in self.free] + [grad.get("a", 0.0)])
+            return math.sqrt(max(float(gv @ cov @ gv), 0.0))
+
+        out["E_s"] = {"value": es * 1e6, "units": "uN/m", "rel_stderr": rel_se({names[0]: -1.0, "a": 1.0})}
         g = es * (1.0 + c) / (2.0 * (1.0 + 2.0 * c))
-        # log G = log E_s + log(1+C) - log(1+2C): gradient in (log Ca, log C)
+        # log G = log E_s + log(1+C) - log(1+2C): gradient in (log Ca, log C, log a)
         dlc = c / (1.0 + c) - 2.0 * c / (1.0 + 2.0 * c)
-        grad = {names[0]: -1.0, "C": dlc}
-        gv = np.array([grad.get(k, 0.0) for k in self.free])
-        cov = self.covariance
-        var = float(gv @ cov @ gv) if cov is not None and cov.size else 0.0
-        out["G"] = {"value": g * 1e6, "units": "uN/m", "rel_stderr": math.sqrt(max(var, 0.0))}
-        out["a"] = {"value": radius_um, "units": "um", "rel_stderr": 0.0}
+        out["G"] = {"value": g * 1e6, "units": "uN/m", "rel_stderr": rel_se({names[0]: -1.0, "C": dlc, "a": 1.0})}
+        out["a"] = {"value": radius_um, "units": "um", "rel_stderr": rel_se({"a": 1.0})}
         for key, deps in (("E_s", (names[0],)), ("G", (names[0], "C"))):
             nd = [d for d in deps if d in self.not_determined]
             if nd:  # kept, marked: the value rests on a parameter the data do not determine

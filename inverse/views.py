@@ -17,10 +17,18 @@ normal distance $d_i$ to the view's curve after both are brought to the observat
 (scale and axial origin), less the offset $\bar d_i$ that the image's edge blur gives the observed
 outline (below), and `radius_ratio` converts the observation's equivalent radius into the cell's.
 
-**Edge blur.** An outline traced at the 50 % level of an image blurred by a kernel of variance $s^2$
-lies inward of the true one by $\delta=\kappa s^2/2$, $\kappa$ the curvature of the outline in the
-image plane (`inverse.observe.edge_blur`): for a body of revolution seen side-on, the meridian's own
-curvature on the arc, 0 on a silhouette's flat caps. The observation is then scaled and centred on
+**Edge blur.** An outline traced at the 50 % level of an image blurred by a Gaussian of variance $s^2$
+lies inward of the true one by $\delta=\kappa s^2/2$ where its curvature $\kappa$ (in the image
+plane) varies slowly (`inverse.observe.edge_blur`); in general, to first order in the curve's height
+$h(t)$ over its tangent, $\delta=h-G_s*h=(K*\kappa)(t)$ along the arc length $t$, with
+$\hat K(\omega)=(1-e^{-s^2\omega^2/2})/\omega^2$, i.e.
+$K(u)=\frac{s}{\sqrt{2\pi}}e^{-u^2/2s^2}-\frac{|u|}{2}\operatorname{erfc}\frac{|u|}{\sqrt2 s}$ of mass
+$s^2/2$ (`_blur_kernel`). For a body of revolution seen side-on $\kappa$ is the meridian's own
+curvature on the arc and 0 on a silhouette's flat caps, a jump where a cap meets the rim that the
+local $\kappa s^2/2$ turns into a step of the offset and $K*\kappa$ into the smooth transition the
+blurred image has (against the 50 % line of an exactly blurred discocyte silhouette at the
+0.1 µm/px camera's s: rms error 0.14 nm against 1.09 nm, largest 0.3 nm against 26 nm at the corners;
+`tests/test_edge_blur.py`). The observation is then scaled and centred on
 the blurred outline, so to first order in $s^2$ its points sit at
 
 $$\bar d_i=-\delta_i+(\mu-1)\,\mathbf X_i\cdot\mathbf n_i-c\,n_{y,i},\qquad
@@ -50,12 +58,17 @@ from .curve import closest_on_arc, meridian_coefficients, meridian_curve
 class ClosestPoints(eqx.Module):
     r"""The observed points' closest points on a view's curve: the signed normal distance $d$ (positive
     outside), and there the curve's curvature $\kappa$ in the image plane (positive where convex), the
-    outward normal's axial component $n_y$ and $\mathbf X\cdot\mathbf n$."""
+    outward normal's axial component $n_y$, $\mathbf X\cdot\mathbf n$, the meridian's angle $\theta$
+    (on a cap: the angle of the cap's end) and, on a silhouette's cap, the closest point's radius with
+    the cap's side (`cap`: -1 the top, +1 the bottom, 0 the arc): where along the outline it lies."""
 
     distance: Float[Array, " m"]
     curvature: Float[Array, " m"]
     normal_y: Float[Array, " m"]
     x_dot_n: Float[Array, " m"]
+    theta: Float[Array, " m"]
+    cap: Float[Array, " m"]
+    cap_radius: Float[Array, " m"]
 
 
 def _arc_geometry(b, a, theta):
@@ -82,23 +95,84 @@ def _closest_on_arc(b, a, pr, py, lo, hi) -> tuple[ClosestPoints, Array]:
     g = (r - pr) * dr + (y - py) * dy
     h = dr**2 + dy**2 + (r - pr) * ddr + (y - py) * ddy
     theta = _implicit(theta, g, h, (theta > lo) & (theta < hi) & (h > 0))
-    return ClosestPoints(d, *_arc_geometry(b, a, theta)), e
+    zero = jnp.zeros_like(pr)
+    return ClosestPoints(d, *_arc_geometry(b, a, theta), theta, zero, zero), e
+
+
+# arc intervals of the blur kernel's quadrature (spacing about s / 5 at the 0.1 um/px camera's s = 0.03 a)
+_BLUR_GRID = 512
+_CAP_GRID = 64
+
+
+def _blur_kernel(u, s):
+    r"""$K(u)=\frac{s}{\sqrt{2\pi}}e^{-u^2/2s^2}-\frac{|u|}{2}\operatorname{erfc}\frac{|u|}{\sqrt2\,s}$, of mass
+    $s^2/2$: the first-order offset of the 50 % line of a Gaussian blur, $\delta=K*\kappa$ along the
+    outline (module doc). 0 for $s=0$."""
+    safe = jnp.where(s > 0, s, 1.0)
+    u = jnp.abs(u)
+    k = safe / np.sqrt(2.0 * np.pi) * jnp.exp(-0.5 * (u / safe) ** 2) - 0.5 * u * jax.scipy.special.erfc(
+        u / (np.sqrt(2.0) * safe)
+    )
+    return jnp.where(s > 0, k, 0.0)
 
 
 def blur_offset(b, a, closest: ClosestPoints, blur, lo, hi) -> Float[Array, " m"]:
     r"""$\bar d_i$ of the module doc: where the 50 % outline of an image blurred by `blur` ($s$) puts
     the observed points relative to the curve of `(b, a)` whose curved part is $\theta\in$[`lo`, `hi`]
-    (the rest, a silhouette's caps, is flat). Gauss–Legendre on the arc for $\oint\delta\,dA$,
-    $\oint y\delta\,dA$ and $V$."""
-    s2 = jnp.asarray(blur) ** 2
-    th, w = _silhouette.arc_quadrature(a.shape[-1] - 1, lo, hi)
+    (the rest, a silhouette's caps, is flat). $\delta=K*\kappa$ along the outline's arc length $t$
+    (the half outline from pole to pole, caps included, and its mirror images across both poles), by
+    the trapezoid rule on `_BLUR_GRID` arc intervals; $\oint\delta\,dA$, $\oint y\delta\,dA$ and $V$
+    by Gauss–Legendre on the arc and the trapezoid rule on the caps."""
+    s = jnp.asarray(blur)
+    th = jnp.linspace(lo, hi, _BLUR_GRID + 1)
     (r, y), (dr, dy), _ = meridian_curve(b, a, th)
     kappa, _, _ = _arc_geometry(b, a, th)
-    shift = 0.5 * s2 * kappa * 2.0 * np.pi * r * jnp.sqrt(dr**2 + dy**2) * w  # delta dA
-    volume = -np.pi * jnp.sum(w * r**2 * dy)
-    scale = jnp.sum(shift) / (3.0 * volume)
-    centre = -jnp.sum(y * shift) / volume
-    return -0.5 * s2 * closest.curvature + scale * closest.x_dot_n - centre * closest.normal_y
+    w = jnp.full(_BLUR_GRID + 1, 1.0).at[0].set(0.5).at[-1].set(0.5) * (hi - lo) / _BLUR_GRID  # trapezoid in theta
+    speed = jnp.sqrt(dr**2 + dy**2)
+    ds = speed * w  # the kernel's source, kappa ds, at the uniform nodes
+    seg = 0.5 * (speed[1:] + speed[:-1]) * (hi - lo) / _BLUR_GRID
+    t_arc = r[0] + jnp.concatenate([jnp.zeros((1,), seg.dtype), jnp.cumsum(seg)])  # after the top cap (radius r[0])
+    length = t_arc[-1] + r[-1]
+    # the caps (flat, at y[0] and y[-1]): radius from the axis to the arc's end, their arc length from the poles
+    c = jnp.linspace(0.0, 1.0, _CAP_GRID + 1)
+    wc = jnp.full(_CAP_GRID + 1, 1.0 / _CAP_GRID).at[0].set(0.5 / _CAP_GRID).at[-1].set(0.5 / _CAP_GRID)
+    r_top, r_bot = c * r[0], c * r[-1]
+    # the whole half outline as the kernel's source: the caps (kappa = 0) and the arc
+    t_all = jnp.concatenate([r_top, t_arc, length - r_bot])
+    k_all = jnp.concatenate([jnp.zeros_like(c), kappa, jnp.zeros_like(c)])
+    ds_all = jnp.concatenate([wc * r[0], ds, wc * r[-1]])
+
+    def delta(t, kappa_t):
+        # K * kappa = kappa(t) s^2/2 + K * (kappa - kappa(t)), K of mass s^2/2 over the closed outline: the
+        # trapezoid rule then does not see the kernel's cusp at u = 0 (error h^2/12 times kappa without)
+        u = t[..., None]
+        k = _blur_kernel(u - t_all, s) + _blur_kernel(u + t_all, s) + _blur_kernel(u - (2.0 * length - t_all), s)
+        return 0.5 * s**2 * kappa_t + jnp.sum(k * (k_all - kappa_t[..., None]) * ds_all, axis=-1)
+
+    flat = jnp.zeros_like(c)
+    # the arc's integrals by Gauss-Legendre (its integrands are analytic there)
+    tg, wg = _silhouette.arc_quadrature(a.shape[-1] - 1, lo, hi)
+    (rg, yg), (drg, dyg), _ = meridian_curve(b, a, tg)
+    kg, _, _ = _arc_geometry(b, a, tg)
+    shift = 2.0 * np.pi * rg * jnp.sqrt(drg**2 + dyg**2) * wg * delta(jnp.interp(tg, th, t_arc), kg)  # delta dA
+    shift_top = 2.0 * np.pi * r_top * wc * r[0] * delta(r_top, flat)
+    shift_bot = 2.0 * np.pi * r_bot * wc * r[-1] * delta(length - r_bot, flat)
+    volume = -np.pi * jnp.sum(wg * rg**2 * dyg)
+    scale = (jnp.sum(shift) + jnp.sum(shift_top) + jnp.sum(shift_bot)) / (3.0 * volume)
+    centre = -(jnp.sum(yg * shift) + y[0] * jnp.sum(shift_top) + y[-1] * jnp.sum(shift_bot)) / volume
+    # t at the closest angles: cubic Hermite on the nodes (t and dt/dtheta = speed), so that the misfit
+    # stays smooth in the shape (linear interpolation leaves kinks that central differences trip on)
+    step = (hi - lo) / _BLUR_GRID
+    k = jnp.clip(jnp.floor((closest.theta - lo) / step).astype(int), 0, _BLUR_GRID - 1)
+    tau = (closest.theta - lo) / step - k
+    on_arc = (
+        (2 * tau**3 - 3 * tau**2 + 1) * t_arc[k]
+        + (tau**3 - 2 * tau**2 + tau) * step * speed[k]
+        + (3 * tau**2 - 2 * tau**3) * t_arc[k + 1]
+        + (tau**3 - tau**2) * step * speed[k + 1]
+    )
+    t = jnp.where(closest.cap < 0, closest.cap_radius, jnp.where(closest.cap > 0, length - closest.cap_radius, on_arc))
+    return -delta(t, closest.curvature) + scale * closest.x_dot_n - centre * closest.normal_y
 
 
 class AbstractView(eqx.Module):
@@ -198,6 +272,9 @@ class Silhouette(AbstractView):
             pick(zero, zero, on_arc.curvature),
             pick(zero + 1.0, zero - 1.0, on_arc.normal_y),
             pick(zero + ye[0], zero - ye[1], on_arc.x_dot_n),
+            pick(zero + top, zero + bottom, on_arc.theta),
+            pick(zero - 1.0, zero + 1.0, zero),
+            pick(pr, pr, zero),
         )
 
     def arc(self, a):

@@ -255,3 +255,42 @@ def test_dask_local_cluster_of_two_workers_equals_in_process(scene, cells, batch
         assert a.status == b.status and a.result.n_steps == b.result.n_steps
         for k in a.result.values:
             assert abs(a.result.values[k] - b.result.values[k]) <= REL * abs(a.result.values[k])
+
+
+def test_a_cell_keeps_its_final_fits_warnings_only(monkeypatch, scene):
+    """`batch._fit_cell` on a stand-in fit: the warnings the fit emitted for models it superseded (a
+    coarser N, held bending's earlier rounds: the extensional RBC example's first round, at the rest
+    shape's radius, warned of a contradicted C that its final round does not see) are not the cell's;
+    its result's are, and so are other categories (a RuntimeWarning of the numerics)."""
+    from inverse.result import FitResult
+
+    def stand_in(obs, problem, **kw):
+        warnings.warn("the data contradict the fixed C = 1 (an earlier round)", stacklevel=1)
+        warnings.warn("overflow in a reduction", RuntimeWarning, stacklevel=1)
+        values = {"Ca_f": 0.02, "C": 1.0}
+        return FitResult(
+            names=("Ca_f", "C"),
+            values=values,
+            rel_stderr={"Ca_f": 0.01},
+            correlation=[[1.0]],
+            free=("Ca_f",),
+            chi2=1.0,
+            n_points=40,
+            reduced_chi2=1.0,
+            rms_distance_um=0.02,
+            success=True,
+            message="converged",
+            n_steps=3,
+            wall_s=1.0,
+            n_nodes=N,
+            method="implicit",
+            start=values,
+            warnings=["the final fit's"],
+        )
+
+    monkeypatch.setattr(batch._fit, "fit", stand_in)
+    job = batch._Job(problem=scene, fit_options={}, pad_to=PAD, check=False)
+    x, y = O.synthetic_contour(np.asarray(scene.rest_r), np.asarray(scene.rest_y), 80)
+    obs = O.meridian_from_contour(O.contour_from_arrays(x, y, "um"), 0.02)
+    cell = batch._fit_cell(job, 0, obs, None)
+    assert cell.warnings == ["the final fit's", "overflow in a reduction"]

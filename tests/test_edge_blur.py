@@ -7,8 +7,9 @@ closed forms and an explicit construction.
 - The measurement: discs rendered here (8 x 8 supersampled coverage, scipy's Gaussian filter),
   their blur recovered from the image, and the traced outline where the exact theory puts it.
 - The model's offset of the observed points: 0 on a sphere (a uniform inward shift is the
-  observation's scaling), and on a spheroid (section) and a discocyte (silhouette with caps) equal
-  to that of the blurred outline built point by point, re-scaled and re-centred as an observation is.
+  observation's scaling); on a spheroid (section) that of the outline moved by kappa s^2 / 2 point by
+  point, and on a discocyte (silhouette with caps) that of its silhouette blurred as an image (the 50 %
+  line of scipy's Gaussian filter), each re-scaled and re-centred as an observation is.
 """
 
 import dataclasses
@@ -121,32 +122,74 @@ def test_blur_offset_vanishes_on_a_sphere():
         np.testing.assert_allclose(off, 0.0, atol=1e-12)
 
 
-def _blurred_observation(b, a, lo, hi, s, caps):
-    """The outline of `(b, a)` moved inward by kappa s^2 / 2 point by point (caps flat: not moved),
-    then scaled to unit equivalent radius and centred on its solid's centroid, as
-    `observe.meridian_from_contour` treats an observation. Returns the arc's and the caps' points."""
-    th = np.linspace(float(lo), float(hi), 4001)
-    (r, y), (dr, dy), (ddr, ddy) = (tuple(np.asarray(v) for v in p) for p in meridian_curve(b, a, jnp.asarray(th)))
-    speed = np.hypot(dr, dy)
-    kappa = (dy * ddr - dr * ddy) / speed**3
-    nr, ny = -dy / speed, dr / speed
-    rb, yb = r - 0.5 * s**2 * kappa * nr, y - 0.5 * s**2 * kappa * ny
-    top_r, bot_r = (np.linspace(0.0, r[0], 200), np.linspace(r[-1], 0.0, 200)) if caps else (np.zeros(0),) * 2
-    rr = np.concatenate([top_r, rb, bot_r])
-    yy = np.concatenate([np.full(top_r.size, y[0]), yb, np.full(bot_r.size, y[-1])])
+def _normalised(rr, yy):
+    """Points of a half outline (north to south, caps included) scaled to unit equivalent radius and
+    centred on their solid's centroid, as `observe.meridian_from_contour` treats an observation."""
     vol = -np.pi * np.trapezoid(rr**2, yy)
     yc = -np.pi * np.trapezoid(rr**2 * yy, yy) / vol
     mu = (4.0 * np.pi / 3.0 / vol) ** (1.0 / 3.0)
-    arc = (mu * rb[100:-100], mu * (yb[100:-100] - yc))  # away from the ends
-    cap = (mu * top_r[:160], mu * (np.full(160, y[0]) - yc)) if caps else None
-    return arc, cap
+    return mu * rr, mu * (yy - yc)
+
+
+def _blurred_spheroid(b, a, s):
+    """The spheroid's meridian moved inward by kappa s^2 / 2 point by point, then normalised; the points
+    away from the poles."""
+    th = np.linspace(0.0, np.pi, 4001)
+    (r, y), (dr, dy), (ddr, ddy) = (tuple(np.asarray(v) for v in p) for p in meridian_curve(b, a, jnp.asarray(th)))
+    speed = np.hypot(dr, dy)
+    kappa = (dy * ddr - dr * ddy) / speed**3
+    rb, yb = _normalised(r + 0.5 * s**2 * kappa * dy / speed, y - 0.5 * s**2 * kappa * dr / speed)
+    return rb[100:-100], yb[100:-100]
+
+
+def _blurred_silhouette(b, a, lo, hi, s, h):
+    """The 50 % line of the discocyte's silhouette (|x| <= R(y) in the image plane, dimples hidden)
+    blurred by a Gaussian of s: an anti-aliased indicator on a grid of spacing h, scipy's Gaussian filter,
+    and the 50 % crossing along each normal of the outline (cubic interpolation); then normalised."""
+    from scipy.ndimage import map_coordinates
+
+    th = np.linspace(float(lo), float(hi), 4001)
+    (r, y), (dr, dy), _ = (tuple(np.asarray(v) for v in p) for p in meridian_curve(b, a, jnp.asarray(th)))
+    top, bot = y[0], y[-1]
+    half = 1.2 * max(float(r.max()), top, -bot) + 10 * s
+    g = np.arange(-half, half + h / 2, h)
+    xx, yy = np.meshgrid(g, g)  # columns across the axis, rows along it
+    big = np.interp(yy, y[::-1], r[::-1], left=0.0, right=0.0)
+    cover = np.clip((big - np.abs(xx)) / h + 0.5, 0, 1) * np.clip((top - yy) / h + 0.5, 0, 1)
+    img = gaussian_filter(cover * np.clip((yy - bot) / h + 0.5, 0, 1), s / h)
+    # the outline (top cap, arc, bottom cap) and its outward normals
+    k = 400
+    cap_top, cap_bot = np.linspace(0.0, r[0], k, endpoint=False), np.linspace(r[-1], 0.0, k + 1)[1:]
+    speed = np.hypot(dr, dy)
+    px = np.concatenate([cap_top, r, cap_bot])
+    py = np.concatenate([np.full(k, top), y, np.full(k, bot)])
+    nx = np.concatenate([np.zeros(k), -dy / speed, np.zeros(k)])
+    ny = np.concatenate([np.ones(k), dr / speed, -np.ones(k)])
+    d = np.linspace(-6 * s, 6 * s, 1201)
+    cols = (px[:, None] + d * nx[:, None] + half) / h
+    rows = (py[:, None] + d * ny[:, None] + half) / h
+    v = map_coordinates(img, [rows.ravel(), cols.ravel()], order=3).reshape(cols.shape)
+    j = np.argmax(v < 0.5, axis=1)  # the first sample outside the 50 % line
+    at = d[j - 1] + (v[np.arange(px.size), j - 1] - 0.5) / (v[np.arange(px.size), j - 1] - v[np.arange(px.size), j]) * (
+        d[1] - d[0]
+    )
+    rb, yb = _normalised(px + at * nx, py + at * ny)
+    inner = np.s_[20:-20]  # not at the axis, where the two halves' normals meet
+    return rb[inner], yb[inner]
 
 
 @pytest.mark.parametrize("shape", ["spheroid_section", "discocyte_silhouette"])
-def test_blur_offset_against_the_blurred_outline_built_point_by_point(shape):
-    """The first-order offset against the explicit construction, s = 0.03 a: their difference is
-    O(s^4 kappa^3), below 2 % of the largest offset (measured 0.03 % on the spheroid, 0.36 % on the
-    discocyte, 0.08 % there at s / 2)."""
+def test_blur_offset_against_the_blurred_outline(shape):
+    """The offset of the observed points against an independent construction, s = 0.03 a.
+
+    - Spheroid (section, smooth curvature): the meridian moved by kappa s^2 / 2 point by point; their
+      difference is O(s^4) (the curvature's variation along the curve), below 2 % of the largest
+      offset (measured 0.03 %).
+    - Discocyte (silhouette, flat caps over the dimples meeting the rim): the 50 % line of its silhouette
+      blurred as an image is, where the curvature jumps from 0 on a cap to the rim's: the model's
+      K * kappa offset (`views._blur_kernel`) within 5 % of the largest offset (measured 2.9 %, rms
+      0.6 %); the local kappa s^2 / 2 that the model used before, which steps at the corners, is off by
+      68 % of it there (rms 7 %)."""
     s = 0.03
     if shape == "spheroid_section":
         view = views.Section()
@@ -157,12 +200,12 @@ def test_blur_offset_against_the_blurred_outline_built_point_by_point(shape):
         r, y = shapes.evans_fung(32)
     b, a = meridian_coefficients(*view.in_frame(jnp.asarray(r), jnp.asarray(y)))
     lo, hi = view.arc(a)
-    arc, cap = _blurred_observation(b, a, lo, hi, s, caps=shape == "discocyte_silhouette")
-    for pr, py in [arc] + ([cap] if cap is not None else []):
-        d, off = (np.asarray(v) for v in _distance_and_offset(view, b, a, jnp.asarray(pr), jnp.asarray(py), s))
-        scale = np.max(np.abs(off))
-        assert scale > 1e-4  # the test sees the offset
-        np.testing.assert_allclose(d, off, atol=0.02 * scale)
+    pr, py = _blurred_spheroid(b, a, s) if shape == "spheroid_section" else _blurred_silhouette(b, a, lo, hi, s, s / 25)
+    d, off = (np.asarray(v) for v in _distance_and_offset(view, b, a, jnp.asarray(pr), jnp.asarray(py), s))
+    scale = np.max(np.abs(off))
+    assert scale > 1e-4  # the test sees the offset
+    tol = 0.02 if shape == "spheroid_section" else 0.05
+    np.testing.assert_allclose(d, off, atol=tol * scale)
 
 
 def test_observation_carries_the_blur_to_the_misfit():

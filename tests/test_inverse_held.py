@@ -4,6 +4,8 @@ kappa_b-hat = kappa_b / (a^2 E_s) with E_s = tau a / Ca is beta Ca, beta = kappa
 model at any trial Ca carries the same physical kappa_b, so a fit's E_s cannot depend on the E_s a
 user assumed to convert kappa_b (the slow test fits from two starts a factor 4 apart)."""
 
+import types
+
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
@@ -43,6 +45,32 @@ def test_bad_held_bending_is_refused(args, match):
     scene = inverse.ExtensionalFlowScene.create("sphere", 12, bending=capjax.Bending(1.0))
     with pytest.raises(ValueError, match=match):
         scene.with_physical_bending(*args)
+
+
+@pytest.mark.parametrize(
+    "radii, checks", [((4.9, 4.95, 4.9501), [True, False, False]), ((4.5, 4.6, 4.60004), [True, True, False])]
+)
+def test_held_rounds_check_the_resolution_only_where_the_radius_moved(radii, checks):
+    """`held._rounds` on a stand-in fit: the rounds after one that checked the fit's resolution skip
+    the check while the radius (so kappa-hat) stays within `RECHECK_RADIUS` of the checked round's; a
+    larger move is checked again; the check's note is kept in the result."""
+    from inverse import held as H
+
+    scene = inverse.ExtensionalFlowScene.create("sphere", 12, bending=capjax.Bending(1.0))
+    kws = []
+
+    def run(problem, kw):
+        kws.append(dict(kw))
+        check = kw.get("check_resolution", True)
+        notes = [f"resolution checked at N = 16 (round {len(kws)})"] if check else []
+        return types.SimpleNamespace(
+            success=True, radius_um=radii[len(kws) - 1], values={"Ca_f": 0.02, "C": 1.0}, notes=notes, n_nodes=12
+        )
+
+    res = H._rounds(run, scene, KAPPA_J, MU * RATE, 5.0, 1.0, {})
+    assert [kw.get("check_resolution", True) for kw in kws] == checks
+    last_checked = max(i for i, c in enumerate(checks) if c) + 1
+    assert any(n.startswith(f"resolution checked at N = 16 (round {last_checked})") for n in res.notes), res.notes
 
 
 def test_held_bending_needs_a_scene_with_bending():

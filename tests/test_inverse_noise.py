@@ -368,19 +368,93 @@ def test_normalisation_map_against_rescaling_noisy_meridians():
     rng = np.random.default_rng(0)
     sigma, draws = 1e-3, 4000
     dev = np.empty((draws, r.size))
+    log_a = np.empty(draws)
     for k in range(draws):
         eps = sigma * rng.standard_normal(r.size) / np.sqrt(w)
         rr, yy = r + eps * nr, y + eps * ny
         vol = -np.pi * np.trapezoid(rr**2, yy)
         yc = -np.pi * np.trapezoid(rr**2 * yy, yy) / vol
         a = (3.0 * vol / (4.0 * np.pi)) ** (1.0 / 3.0)
+        log_a[k] = math.log(a)
         rr, yy = rr / a, (yy - yc) / a
         dev[k] = np.sqrt(w) * ((rr - r) * nr + (yy - y) * ny) / sigma  # residual units: white would be I
     b = np.eye(r.size) - u @ v.T
+    q = sigma * v[:, 0]  # the radius map of `Uncertainty.at_estimate`: d log a per unit of independent noise
+    assert float(np.var(log_a)) == pytest.approx(float(q @ q), rel=3 * np.sqrt(2 / draws))
     for m in (u[:, 0], np.sqrt(w) * np.cos(t), np.sqrt(w) * np.cos(2 * t)):
         m = m / np.linalg.norm(m)
         predicted = float(m @ b @ b.T @ m)
         observed = float(np.var(dev @ m))
         assert observed == pytest.approx(predicted, rel=3 * np.sqrt(2 / draws)), (observed, predicted)
+        # log a's covariance with the mode (sampling error of a covariance: sqrt((s_a^2 s_m^2 + c^2) / n))
+        cov = float(np.cov(log_a, dev @ m)[0, 1])
+        tol = 3 * math.sqrt((float(q @ q) * predicted + cov**2) / draws)
+        assert cov == pytest.approx(float(q @ b.T @ m), abs=tol), (cov, float(q @ b.T @ m))
     m = u[:, 0] / np.linalg.norm(u[:, 0])
     assert abs(float(np.var(dev @ m)) - 1.0) > 3 * np.sqrt(2 / draws)
+
+
+def test_physical_standard_errors_include_the_measured_radius():
+    """E_s = mu e a / Ca with a measured from the same outline as the shape: the reported standard error
+    of log E_s is that of log a - log Ca under the linearised fit, checked by Monte Carlo over independent
+    noise e (unit variance, residual units): the residuals move by (I - U V^T) e, so the estimate by -G e,
+    G = (J^T J)^-1 J^T (I - U V^T), and log a by q.e (4000 draws: the variance within 3 sampling errors,
+    2.2 % each). Leaving a out, as before, understates the error here by more than 3 sampling errors.
+    (On the extensional RBC log a and log Ca_f are anti-correlated, -0.64: an outline moved outward both
+    enlarges the cell and lowers its deformation; rbc_fit_study.)"""
+    rng = np.random.default_rng(5)
+    m = 80
+    t = np.linspace(0, np.pi, m)
+    jac = np.stack([30 * np.cos(2 * t) + 5, 3 * np.cos(4 * t)], 1)
+    u = np.stack([np.cos(2 * t) + 0.5, np.cos(t)], 1) / np.sqrt(m)
+    v = np.stack([np.sin(t), np.sin(t) * np.cos(t)], 1) / np.sqrt(m)
+    q = -0.02 * np.sin(t) / np.sqrt(m)
+    rho = rng.standard_normal(m)
+    rho -= jac @ np.linalg.lstsq(jac, rho, rcond=None)[0]
+    best = _best(rho, jac)
+    free = ("Ca_f", "C")
+    unc = Uncertainty.at_estimate(best, free, free, 0.02, False, False, 3, normalisation=(u, v), radius_map=q)
+    phys = unc.physical({"Ca_f": 0.05, "C": 2.0}, free, 4.0, 1e-3, 100.0)
+    g = np.linalg.inv(jac.T @ jac) @ jac.T @ (np.eye(m) - u @ v.T)
+    draws = 4000
+    e = rng.standard_normal((draws, m))
+    log_e = e @ q + e @ g[0]  # log a - log Ca: the residuals move by (I - U V^T) e, the estimate by -G e
+    assert phys["E_s"]["rel_stderr"] ** 2 == pytest.approx(float(np.var(log_e)), rel=3 * np.sqrt(2 / draws))
+    assert phys["a"]["rel_stderr"] ** 2 == pytest.approx(float(np.var(e @ q)), rel=3 * np.sqrt(2 / draws))
+    dlc = 2.0 / 3.0 - 4.0 / 5.0  # d log G / d log C at C = 2
+    log_g = log_e - dlc * (e @ g[1])
+    assert phys["G"]["rel_stderr"] ** 2 == pytest.approx(float(np.var(log_g)), rel=3 * np.sqrt(2 / draws))
+    assert unc.rel_stderr["Ca_f"] ** 2 < float(np.var(log_e)) * (1 - 3 * np.sqrt(2 / draws))
+
+
+def test_halves_covariance_against_monte_carlo():
+    """`noise.halves_covariance`: the variance of a smooth linear functional g.x of stationary AR(1)
+    noise x (phi = 0.5, 60 points), estimated from another draw of the same noise (the halves'
+    difference), against its exact variance g Sigma g^T: the estimates' mean within 15 % (2000 draws;
+    measured 3 % low to 15 % high for 40-80 points, 7-10 % high here: the first non-positive lag ends the sum, so noisy
+    positive lags are kept), and the points nearest the poles left out of the autocovariance (the
+    halves meet there: a sample that vanishes at its ends must not lower the estimate)."""
+    rng = np.random.default_rng(3)
+    m, phi, draws = 60, 0.5, 2000
+    g = np.cos(2 * np.linspace(0, np.pi, m))[None, :]
+
+    def ar1():
+        x = np.empty(m)
+        x[0] = rng.standard_normal()
+        for i in range(1, m):
+            x[i] = phi * x[i - 1] + math.sqrt(1 - phi**2) * rng.standard_normal()
+        return x
+
+    lag = np.abs(np.subtract.outer(np.arange(m), np.arange(m)))
+    true = float((g @ phi**lag @ g.T)[0, 0])  # the AR(1) covariance phi^|i-j|
+    est, est_pinched = [], []
+    for _ in range(draws):
+        y = ar1()
+        est.append(noise.halves_covariance(g, y)[0, 0])
+        y[:3] *= np.array([0.0, 0.3, 0.7])  # halves meeting at the poles: their difference vanishes there
+        y[-3:] *= np.array([0.7, 0.3, 0.0])
+        est_pinched.append(noise.halves_covariance(g, y)[0, 0])
+    sample = [float((g @ ar1())[0]) ** 2 for _ in range(draws)]
+    assert float(np.mean(sample)) == pytest.approx(true, rel=3 * np.sqrt(2 / draws))  # the draws themselves
+    assert float(np.mean(est)) == pytest.approx(true, rel=0.15)
+    assert float(np.mean(est_pinched)) == pytest.approx(float(np.mean(est)), rel=0.05)

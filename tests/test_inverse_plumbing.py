@@ -78,7 +78,8 @@ def test_scene_start_of_the_fitted_bending_is_the_scene_s_physical_kappa():
 class _Result:
     """The fields of a `FitResult` that `held.free_bending_physical` reads."""
 
-    def __init__(self, not_determined, rho=0.5):
+    def __init__(self, not_determined, rho=0.5, noise=None):
+        self.noise = noise or {}
         self.free = ("Ca_f", "C", "bending_modulus")
         self.names = ("Ca_f", "C", "bending_modulus")
         self.values = {"Ca_f": 0.02, "C": 1.0, "bending_modulus": 0.03125}
@@ -107,6 +108,16 @@ def test_fitted_bending_in_joules_and_marked_when_not_determined():
     r = held.add_physical_bending(_Result({"bending_modulus": why}), 1e-3, 100.0)
     assert why in r.physical["bending_modulus"]["not_determined"]
     assert held.add_physical_bending(_Result({}), None, None).physical == {}  # no units: nothing physical
+    # the radius measured from the same outline: E_s = mu e a / Ca_f has the error of log a - log Ca_f,
+    # kappa_b = beta tau a^3 that of log beta + 3 log a (`noise["log_radius"]`, `Uncertainty.at_estimate`)
+    var_a, cov = 1e-6, {"Ca_f": -2e-6, "C": 1e-5, "bending_modulus": -3e-5}
+    r = held.add_physical_bending(
+        _Result({}, noise={"log_radius": {"variance": var_a, "covariance": cov}}), 1e-3, 100.0
+    )
+    assert r.physical["E_s"]["rel_stderr"] == pytest.approx(math.sqrt(0.01**2 + var_a - 2 * cov["Ca_f"]), rel=1e-12)
+    kappa_var = 0.4**2 + 9 * var_a + 6 * cov["bending_modulus"]
+    assert r.physical["bending_modulus"]["rel_stderr"] == pytest.approx(math.sqrt(kappa_var), rel=1e-12)
+    assert r.physical["a"]["rel_stderr"] == pytest.approx(math.sqrt(var_a), rel=1e-12)
 
 
 def test_a_bending_modulus_the_data_do_not_determine_is_named():

@@ -98,12 +98,12 @@ def test_readme_command_fits_the_ac_field_example(tmp_path):
 
 @pytest.mark.slow
 def test_readme_command_fits_the_extensional_example(tmp_path):
-    """The extensional example's README command: E_s 7.9998 uN/m +/- 0.037 % against 8.0 (-0.05 se).
-    Without the edge-blur model (`inverse.views`) it was 8.021 (+0.26 % = +6 se) at N = 32 and 48
-    alike: the 50 % edge of the 0.15 um PSF image lies kappa s^2 / 2 inside the true one, 23 nm at
-    the cell's sharp poles, more than the tiny statistical error of a 1 % noise image allows; with it
-    and marching squares' outline, 7.997 (-0.9 se). 1.0 min wall at load 3 (warm cache), of which the
-    forward check 11 s (222 steps to its steady state, D 0.4765 against the observed 0.4757); it took
-    14 min and ran out of steps while it simulated the scene's placeholder bending (1000 x the held one)."""
+    """The extensional example's README command: E_s 7.9994 uN/m +/- 0.039 % against 8.0 (-0.2 se;
+    the image re-rendered on 2026-12-18 with 128 x 128 sub-pixels about the edge). Without the
+    edge-blur model (`inverse.views`) it was 8.021 (+0.26 % = +6 se) at N = 32 and 48 alike: the 50 %
+    edge of the 0.15 um PSF image lies kappa s^2 / 2 inside the true one, 23 nm at the cell's sharp
+    poles, more than the tiny statistical error of a 1 % noise image allows. 1.0 min wall at load 3
+    (warm cache), of which the forward check 11 s (222 steps to its steady state); it took 14 min and
+    ran out of steps while it simulated the scene's placeholder bending (1000 x the held one)."""
     es, se, truth = _fit_readme_command("rbc_extensional_side_view", tmp_path / "out")
     assert abs(math.log(es / truth)) < 3.0 * se, (es, se, truth)

@@ -139,8 +139,10 @@ def test_silhouette_misfit_derivative_against_central_differences(side, blur):
     """d misfit / d nodes along a random direction, exact (jax.grad: envelope theorem at the
     closest points and at the extremes of y; with an edge blur (in a), the implicit derivative of
     the closest angle and of the rim's ends, where the blur's offset is taken) against central
-    differences (h = 1e-6: truncation ~1e-12, round-off ~1e-10 of the misfit), on each side of the
-    pole-to-rim switch."""
+    differences at h = 1e-6 and 5e-7, Richardson-extrapolated (truncation O(h^4); the blur's kernel
+    along the outline, narrow where the just-dimpled cell's tiny caps meet its rim, gives its misfit a
+    large third derivative: plain central differences at 1e-6 are 5e-6 off), round-off ~1e-10 of the
+    misfit, on each side of the pole-to-rim switch."""
     t_switch = _switch()
     t = {"convex": t_switch - 0.03, "just_dimpled": t_switch + 0.03, "discocyte": 1.0}[side]
     r, y = _blend(t)
@@ -154,8 +156,12 @@ def test_silhouette_misfit_derivative_against_central_differences(side, blur):
     dr[0] = dr[-1] = 0.0  # r vanishes at the poles
     args = (r, y, jnp.asarray(dr), jnp.asarray(dy), misfit.ObservedPoints.of(obs))
     exact = float(_misfit_slope(0.0, *args))
+
+    def central(h):
+        return (float(_misfit_along(h, *args)) - float(_misfit_along(-h, *args))) / (2 * h)
+
     h = 1e-6
-    central = (float(_misfit_along(h, *args)) - float(_misfit_along(-h, *args))) / (2 * h)
+    central = (4.0 * central(h / 2) - central(h)) / 3.0  # Richardson: the h^2 term cancels
     assert exact == pytest.approx(central, rel=1e-6, abs=1e-8 * float(_misfit_along(0.0, *args)))
 
 

@@ -37,7 +37,10 @@ class Observation:
     of the two averaged halves, sigma_edge / sqrt(2), less for a binned contour: see
     `meridian_from_contour`); `asymmetry_um`: rms difference between the two halves (a check
     of the axis and of axisymmetry); `edge_blur_um`: the edge blur of the image it was traced in
-    (`edge_blur`; the misfit's model moves the simulated outline by it, `inverse.views`)."""
+    (`edge_blur`; the misfit's model moves the simulated outline by it, `inverse.views`); `halves`:
+    half the difference of the two halves normal to the meridian at its points (units of a; None for
+    a meridian given directly), a sample of the points' noise that no model enters
+    (`noise.halves_covariance`)."""
 
     r: np.ndarray
     y: np.ndarray
@@ -54,6 +57,7 @@ class Observation:
     source: str = ""
     sigma_given: bool = True  # False: sigma_edge_um is the nominal noise (inverse.noise.nominal_edge_noise_um)
     edge_blur_um: float = 0.0
+    halves: np.ndarray | None = None  # half the two halves' normal difference at the points (units of a)
 
     @property
     def n_points(self) -> int:
@@ -196,6 +200,11 @@ def meridian_from_contour(
     yb, rb = _arc_resample(arc_b[0], np.abs(arc_b[1]), fine)
     asym = float(np.sqrt(np.mean((ra - rb) ** 2 + (ya - yb) ** 2)) / 2.0)
     rm, ym = 0.5 * (ra + rb), 0.5 * (ya + yb)
+    # half the two halves' difference normal to their mean: for independent halves, noise of the
+    # mean's own covariance, free of any model (`noise.halves_covariance`)
+    tr, ty = np.gradient(rm), np.gradient(ym)
+    tn = np.maximum(np.hypot(tr, ty), 1e-300)
+    half_diff = 0.5 * ((ra - rb) * ty - (ya - yb) * tr) / tn
     # volume and axial centroid of the averaged meridian (trapezoid on the fine meridian)
     vol = -np.pi * np.trapezoid(rm**2, ym)
     if not vol > 0:
@@ -204,6 +213,8 @@ def meridian_from_contour(
     a = (3.0 * vol / (4.0 * np.pi)) ** (1.0 / 3.0)
     yo, ro = _arc_resample(ym, rm, n_out)
     ro[0] = ro[-1] = 0.0
+    s_mean = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(ym), np.diff(rm)))])
+    halves = np.interp(np.linspace(0.0, s_mean[-1], n_out + 1), s_mean, half_diff)
     ds = np.hypot(np.diff(ro), np.diff(yo))
     w = np.zeros(n_out + 1)
     w[:-1] += 0.5 * ds
@@ -221,6 +232,7 @@ def meridian_from_contour(
         axis_angle_deg=angle,
         centre_um=(float(centre[0]), float(centre[1])),
         asymmetry_um=asym,
+        halves=halves / a,
         n_input=contour.n_points,
         time_s=contour.time_s,
         view=view,
