@@ -185,10 +185,17 @@ def main() -> None:
     ap.add_argument("--edge-blur", default="auto")
     ap.add_argument("--tag", default="")
     ap.add_argument("--work", default=str(ROOT / "benchmarks" / "results" / "rbc_fit_study_images"))
+    ap.add_argument("--merge", default="", help="tags of earlier runs to merge into this one's table (no fits)")
     args = ap.parse_args()
     stem = "rbc_fit_study" + (f"_{args.tag}" if args.tag else "")
     results_path = ROOT / "benchmarks" / "results" / f"{stem}.json"
     results = _load(results_path)
+    if args.merge:  # runs made side by side (one process per case and camera), into one table
+        for tag in args.merge.split(","):
+            results.update(_load(ROOT / "benchmarks" / "results" / f"rbc_fit_study_{tag}.json"))
+        results_path.write_text(json.dumps(results, indent=1))
+        report(results, stem)
+        return
     for case in args.cases.split(","):
         for px in (float(p) for p in args.pixels.split(",")):
             key = f"{case}@{px}"
@@ -222,9 +229,10 @@ def report(results: dict, stem: str) -> None:
         "truths, images and fits are made. Errors are of ln E_s; se is the fit's reported relative standard error.",
         "",
         "| case | pixel (um) | PSF (um) | edge blur model | draws (converged) | median bias (se) | median bias (%) "
-        "| 95 % coverage | rms error (%) | mean se (%) | se / rms | Cramér–Rao, white (%) | fit s / cell "
+        "| 95 % coverage | rms error (%) | mean se (%) | se / rms | coverage, Ca's se | se / rms, Ca's se "
+        "| se / rms, halves | Cramér–Rao, white (%) | fit s / cell "
         "| batch wall (s) | batch s / cell | load | R² of the sub-pixel position | rms error left (%) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
 
     def f(v, spec):
@@ -236,6 +244,8 @@ def report(results: dict, stem: str) -> None:
             f"| {case} | {px} | {s['camera']['psf_um']} | {s['edge_blur']} | {s['draws']} ({s['converged']}) | "
             f"{f(s['median_bias_se'], '+.2f')} | {f(s['median_bias_pct'], '+.3f')} | {f(s['coverage'], '.0%')} | "
             f"{f(s['rms_pct'], '.3f')} | {f(s['mean_se_pct'], '.3f')} | {f(s['se_over_rms'], '.2f')} | "
+            f"{f(s.get('coverage_capillary_se'), '.0%')} | {f(s.get('se_capillary_over_rms'), '.2f')} | "
+            f"{f(s.get('se_halves_over_rms'), '.2f')} | "
             f"{f(s['cramer_rao_pct'], '.3f')} | {f(s['median_fit_s'], '.1f')} | {f(s['batch_wall_s'], '.0f')} | "
             f"{f(s['batch_wall_s'] / s['draws'] if s['batch_wall_s'] else None, '.1f')} | "
             f"{s['load'][0]}-{s['load'][1]} | {f(s.get('phase_r2'), '.2f')} | {f(s.get('phase_left_pct'), '.3f')} |"
@@ -244,6 +254,10 @@ def report(results: dict, stem: str) -> None:
         "",
         "Goals (issue 15): median bias below 0.3 se; coverage 90-97 % of >= 30 draws; se within 20 % of the rms "
         "error; <= 10 s per cell after compile for the RBC in the AC field.",
+        "",
+        "Ca's se: the capillary number's standard error alone, as E_s's was before the radius's variance and "
+        "covariance entered it (`Uncertainty.physical`); halves: the standard error of the capillary number that "
+        "the two halves' difference implies (`noise.halves_covariance`, the model-free cross-check).",
         "",
         "R² of the sub-pixel position: the fraction of the variance of the ln E_s errors that two harmonics of the "
         "cell's sub-pixel offset (across and along the rows) explain, and the rms error left after it (degrees of "

@@ -86,9 +86,10 @@ def test_single_layer_velocity_is_compiled_once_per_n_and_equals_the_eager_path(
     f = jnp.stack([jnp.sin(jnp.pi * jnp.arange(13) / 12), jnp.cos(jnp.pi * jnp.arange(13) / 12)], -1)
     eager = stokes.single_layer_velocity_eager(r, y, f, viscosity=2.0)
     first = stokes.single_layer_velocity(r, y, f, viscosity=2.0)
-    # XLA fuses the compiled form's products and sums differently: rounding only (measured 3e-17
-    # against velocities of order 0.05, i.e. below 1e-15 relative)
-    np.testing.assert_allclose(first, eager, rtol=0, atol=1e-15 * float(jnp.abs(eager).max()))
+    # XLA fuses the compiled form's products and sums differently: rounding only (measured 3e-17 and,
+    # on a loaded box, 5.2e-17 against velocities of order 0.05, i.e. 0.7-1.2e-15 relative: a bound of
+    # 1e-15 failed once; 1e-14 is some 50 ulp of the largest component, far below any quadrature error)
+    np.testing.assert_allclose(first, eager, rtol=0, atol=1e-14 * float(jnp.abs(eager).max()))
     plan, f3 = quadrature.build_plan(12), 3.0 * f
     with CompileCounter() as cc:
         again = stokes.single_layer_velocity(r, y, f3, viscosity=1.5)  # other values, same N
