@@ -87,11 +87,13 @@ def test_readme_command_fits_the_ac_field_example(tmp_path):
     --axis minor --out ...` (the README's line): E_s within 3 standard errors of the truth (simulated
     at N = 48, rendered independently; the fit starts at the scene's N = 32 and refines to 48, where its
     discretisation would move it by 1.6 se, with the command's defaults: noise from the residuals, the
-    correlated-residual factor). Measured: 4.990 uN/m +/- 0.067 % against 5.0 (-2.9 se); 6.5 min wall on
-    2 cores at load 3.5, of which the N = 48 fit 18 s. Before the refit on the finer N started from the
-    coarse fit's steady state it failed there ("no steady state": the trajectory from rest at N = 48).
-    The margin is thin for a reason: over 30 draws the AC case is biased by -0.24 % (median -4 se,
-    benchmarks/reports/rbc_fit_study.md; the blur offset does not describe the silhouette's corners)."""
+    correlated-residual factor). Measured: 4.994 uN/m +/- 0.051 % against 5.0 (-2.3 se; the image
+    re-rendered on 2026-12-18 with 128 x 128 sub-pixels about the edge; -2.9 se before); 7.0 min wall
+    from a cold cache on 2 cores at load 4.5-7, of which the N = 48 fit 14 s. Before the refit on the
+    finer N started from the coarse fit's steady state it failed there ("no steady state": the
+    trajectory from rest at N = 48). The margin is thin for a reason: the AC case at this camera is
+    biased by -0.10 % (median -1.9 se over 8 draws, benchmarks/reports/rbc_fit_study.md; not the blur
+    model, the same with kappa s^2 / 2 and with K * kappa)."""
     es, se, truth = _fit_readme_command("rbc_ac_side_view", tmp_path / "out")
     assert abs(math.log(es / truth)) < 3.0 * se, (es, se, truth)
 
