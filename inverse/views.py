@@ -122,8 +122,13 @@ def blur_offset(b, a, closest: ClosestPoints, blur, lo, hi) -> Float[Array, " m"
     (the rest, a silhouette's caps, is flat). $\delta=K*\kappa$ along the outline's arc length $t$
     (the half outline from pole to pole, caps included, and its mirror images across both poles), by
     the trapezoid rule on `_BLUR_GRID` arc intervals; $\oint\delta\,dA$, $\oint y\delta\,dA$ and $V$
-    by Gauss–Legendre on the arc and the trapezoid rule on the caps."""
-    s = jnp.asarray(blur)
+    by Gauss–Legendre on the arc and the trapezoid rule on the caps. No blur (a contour file, a mask):
+    0, without the kernel's work (`lax.cond`)."""
+    s = jnp.asarray(blur, dtype=closest.distance.dtype)
+    return jax.lax.cond(s > 0, _blur_offset, lambda *_: jnp.zeros_like(closest.distance), b, a, closest, s, lo, hi)
+
+
+def _blur_offset(b, a, closest: ClosestPoints, s, lo, hi) -> Float[Array, " m"]:
     th = jnp.linspace(lo, hi, _BLUR_GRID + 1)
     (r, y), (dr, dy), _ = meridian_curve(b, a, th)
     kappa, _, _ = _arc_geometry(b, a, th)
