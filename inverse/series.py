@@ -251,6 +251,7 @@ def fit_series(
     ok = best.ok
     theta = best.theta(idx)
     values = {k: float(theta[i]) for i, k in enumerate(names)}
+    norm = _frames_normalisation(obs)
     unc = Uncertainty.at_estimate(
         best,
         free,
@@ -261,9 +262,10 @@ def fit_series(
         restarts,
         what="transient up to the last frame",
         sigma_given=sigma_given,
-        normalisation=_frames_normalisation(obs),
-        # a below is the frames' mean radius: each frame's log radius map, over the frames' number
-        radius_map=np.concatenate([o.sigma * normalisation_map(o.r, o.y, o.weights)[1][:, 0] for o in obs]) / len(obs),
+        normalisation=norm,
+        # a below is the frames' mean radius: each frame's log radius map (its block's first column of
+        # V, times its sigma), over the frames' number
+        radius_map=norm[1][:, 0::2] @ np.array([o.sigma for o in obs]) / len(obs),
     )
     for w in unc.warnings:
         warnings.warn(w, stacklevel=2)
